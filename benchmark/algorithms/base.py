@@ -1,0 +1,178 @@
+"""The algorithm plug-in protocol.
+
+An algorithm is a small class registered by name. Per sample it sees only what a
+real controller sees, the measured residual ``y(k)`` and the previously applied
+(saturated) control ``u(k-1)``, and returns its contribution ``a(k)`` to the
+control, ``u(k) = sat(-C y(k) + a(k))``. Diagnostics (estimated frequencies, adapted
+parameters) are returned by :meth:`Algorithm.info` after the run.
+
+Speed: an algorithm whose recursion is a numba-compilable function
+``step_fn(state, y, u_prev) -> float`` over a tuple of numpy arrays ``state`` derives
+from :class:`KernelAlgorithm`; the runner then runs the whole closed loop compiled.
+The same function is what :meth:`Algorithm.step` calls, so there is one
+implementation of each recursion.
+"""
+from __future__ import annotations
+
+import abc
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import ConfigError, UnknownNameError
+from ..lti import DiscreteTF
+
+__all__ = ["LoopContext", "Algorithm", "KernelAlgorithm", "coerce_param", "parameter_label"]
+
+
+@dataclass(frozen=True)
+class LoopContext:
+    """What an algorithm may know about the loop before it starts.
+
+    Parameters
+    ----------
+    fs : float
+        Sampling rate in Hz.
+    n_samples : int
+        Length of the run in samples (for preallocating logs).
+    nominal : DiscreteTF
+        Nominal model of the control path G (u -> y) the algorithm may use.
+    controller : DiscreteTF
+        Baseline feedback C (``u = -C y``).
+    input_limit : float
+        Saturation level of the control.
+    seed : int
+        Seed for any randomness of the algorithm (derived from the root seed and the test).
+    """
+
+    fs: float
+    n_samples: int
+    nominal: DiscreteTF
+    controller: DiscreteTF
+    input_limit: float
+    seed: int = 0
+
+
+def coerce_param(cls_name: str, key: str, default: Any, value: Any) -> Any:
+    """Convert ``value`` (possibly a CLI string) to the type of ``default``."""
+    where = f"algorithm {cls_name}"
+    try:
+        if isinstance(default, bool):
+            if isinstance(value, str):
+                if value.lower() in ("1", "true", "yes", "on"):
+                    return True
+                if value.lower() in ("0", "false", "no", "off"):
+                    return False
+                raise ValueError(value)
+            return bool(value)
+        if isinstance(default, int):
+            if isinstance(value, float) and not value.is_integer():
+                raise ValueError(value)
+            return int(value)
+        if isinstance(default, float):
+            out = float(value)
+            if not np.isfinite(out):
+                raise ValueError(value)
+            return out
+        if isinstance(default, tuple):
+            if isinstance(value, str):
+                value = [v for v in value.replace(";", ",").split(",") if v.strip()]
+            kind = type(default[0]) if default else float
+            return tuple(kind(v) for v in value)
+        if isinstance(default, str):
+            return str(value)
+    except (TypeError, ValueError):
+        raise ConfigError(where, key, f"expected {type(default).__name__} like {default!r}, got {value!r}") from None
+    return value
+
+
+def parameter_label(params: Mapping[str, Any]) -> str:
+    """Compact, stable text of parameters, e.g. ``alpha=0.95,n=2``."""
+    return ",".join(f"{k}={json.dumps(v) if isinstance(v, str) else v}" for k, v in sorted(params.items()))
+
+
+class Algorithm(abc.ABC):
+    """Base class of every algorithm.
+
+    Subclasses set ``name``, ``summary`` and ``defaults`` (parameter names with their
+    default values, whose types fix the accepted types) and implement :meth:`reset`
+    and :meth:`step`.
+
+    Parameters
+    ----------
+    **params
+        Overrides of ``defaults``; unknown names raise a one-line error listing the known.
+    """
+
+    name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    defaults: ClassVar[Mapping[str, Any]] = {}
+
+    def __init__(self, **params: Any):
+        unknown = set(params) - set(self.defaults)
+        if unknown:
+            raise UnknownNameError(f"parameter of algorithm {self.name}", sorted(unknown)[0], self.defaults)
+        merged = dict(self.defaults)
+        for key, value in params.items():
+            merged[key] = coerce_param(self.name, key, self.defaults[key], value)
+        self.params: dict[str, Any] = merged
+        self.validate()
+
+    def validate(self) -> None:
+        """Check parameter values (override to add range checks); raise ConfigError."""
+
+    @property
+    def overrides(self) -> dict[str, Any]:
+        """Parameters that differ from the defaults."""
+        return {k: v for k, v in self.params.items() if v != self.defaults[k]}
+
+    @property
+    def label(self) -> str:
+        """Name plus non-default parameters, e.g. ``anbdo-multiq[alpha=0.95]``."""
+        extra = parameter_label(self.overrides)
+        return f"{self.name}[{extra}]" if extra else self.name
+
+    @abc.abstractmethod
+    def reset(self, context: LoopContext) -> None:
+        """Prepare a new run on the loop described by ``context``."""
+
+    @abc.abstractmethod
+    def step(self, y: float, u_prev: float) -> float:
+        """One sample: residual ``y(k)``, applied control ``u(k-1)`` -> contribution ``a(k)``."""
+
+    def info(self) -> dict[str, np.ndarray]:
+        """Diagnostics of the last run (arrays over time or scalars)."""
+        return {}
+
+    def kernel(self) -> tuple[Callable, tuple] | None:
+        """Compiled step function and its state, when the algorithm has one."""
+        return None
+
+
+class KernelAlgorithm(Algorithm):
+    """An algorithm whose recursion is one numba function over array state.
+
+    Subclasses implement :meth:`build`, returning ``(step_fn, state)``; ``step_fn``
+    is decorated with ``numba.njit`` and has the signature
+    ``step_fn(state, y, u_prev) -> float``.
+    """
+
+    _step_fn: Callable
+    _state: tuple
+
+    @abc.abstractmethod
+    def build(self, context: LoopContext) -> tuple[Callable, tuple]:
+        """Return the step function and a fresh state for ``context``."""
+
+    def reset(self, context: LoopContext) -> None:
+        self.context = context
+        self._step_fn, self._state = self.build(context)
+
+    def step(self, y: float, u_prev: float) -> float:
+        return float(self._step_fn(self._state, float(y), float(u_prev)))
+
+    def kernel(self) -> tuple[Callable, tuple]:
+        return self._step_fn, self._state

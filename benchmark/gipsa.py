@@ -1,0 +1,162 @@
+"""Builder of the GIPSA active-suspension plant (Landau et al. 2013 benchmark).
+
+The official models are loaded at run time from a folder the user gives
+(``--plant-data DIR`` or the environment variable named in the plant file,
+``ARB_GIPSA_DIR``); they are all-rights-reserved data and are never copied into
+the repository. Without them the plant is the project's own model, built from the
+published pole/zero characteristics listed in ``plants/gipsa_active_suspension.toml``,
+with generated noise of the same standard deviation; every result row says which.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import scipy.io
+
+from .config import Table
+from .errors import ConfigError, ModelError
+from .lti import DiscreteTF, sos_freq_response, sos_from_zpk
+from .plant import MovingAverageNoise, Plant, RecordedNoise
+
+__all__ = ["build_gipsa", "load_mat_vector", "roots_from_characteristics", "own_path_model"]
+
+
+def load_mat_vector(path: Path, variable: str, *, length: int | None = None) -> np.ndarray:
+    """Read one finite numeric vector from a MATLAB file, with one-line errors."""
+    if not path.is_file():
+        raise ConfigError(path, variable, "file not found")
+    try:
+        data = scipy.io.loadmat(str(path))
+    except Exception as exc:  # scipy raises several types for corrupt files
+        raise ConfigError(path, variable, f"a readable MATLAB file ({type(exc).__name__}: {exc})") from None
+    if variable not in data:
+        found = sorted(k for k in data if not k.startswith("__"))
+        raise ConfigError(path, variable, f"variable missing (found: {', '.join(found) or 'none'})")
+    arr = np.asarray(data[variable])
+    if not np.issubdtype(arr.dtype, np.number) or arr.size == 0:
+        raise ConfigError(path, variable, "a non-empty numeric array")
+    arr = arr.astype(float).ravel()
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(path, variable, "finite values (found NaN or Inf)")
+    if length is not None and arr.size != length:
+        raise ConfigError(path, variable, f"{length} values, found {arr.size}")
+    return arr
+
+
+def _check_ts(path: Path, fs: float) -> None:
+    ts = load_mat_vector(path, "Ts", length=1)[0]
+    if abs(ts * fs - 1.0) > 1e-9:
+        raise ConfigError(path, "Ts", f"sampling time {1.0 / fs} s (fs = {fs} Hz), found {ts}")
+
+
+def roots_from_characteristics(pairs, reals, fs: float) -> np.ndarray:
+    """Roots in z from ``[f0 (Hz), zeta]`` characteristics.
+
+    ``z = exp(-zeta w0 Ts +- j w0 Ts sqrt(1 - zeta^2))`` with ``w0 = 2 pi f0``; a real
+    root takes the sign of ``cos`` of that angle (0 or pi for a real root).
+    """
+    ts = 1.0 / fs
+    out = []
+    for f0, zeta in pairs:
+        w0 = 2 * np.pi * f0
+        z = np.exp(complex(-zeta * w0 * ts, w0 * ts * np.sqrt(max(0.0, 1 - zeta**2))))
+        out += [z, np.conj(z)]
+    for f0, zeta in reals:
+        w0 = 2 * np.pi * f0
+        angle = w0 * ts * np.sqrt(max(0.0, 1 - zeta**2))
+        out.append(np.sign(np.cos(angle)) * np.exp(-zeta * w0 * ts))
+    return np.array(out, dtype=complex)
+
+
+def own_path_model(table: Table, fs: float, name: str) -> DiscreteTF:
+    """Build one path of the project's own model from its characteristics table."""
+    table.check_keys({"delay", "pole_pairs", "pole_reals", "zero_pairs", "zero_reals",
+                      "fit_f_hz", "fit_mag_db", "fit_phase_deg"})
+
+    def pairs(key):
+        rows = table.get(key, list, [])
+        for i, row in enumerate(rows):
+            if (not isinstance(row, list) or len(row) != 2
+                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)):
+                raise table.error(f"{key}[{i}]", "expected [f0_hz, zeta]")
+            if not 0 <= row[0] <= fs or abs(row[1]) > 1:
+                raise table.error(f"{key}[{i}]", f"expected 0 <= f0 and |zeta| <= 1, got {row}")
+        return rows
+
+    poles = roots_from_characteristics(pairs("pole_pairs"), pairs("pole_reals"), fs)
+    zeros = roots_from_characteristics(pairs("zero_pairs"), pairs("zero_reals"), fs)
+    delay = table.get("delay", int, 1, nonnegative=True)
+    sos = sos_from_zpk(zeros, poles, 1.0)
+    f = np.array(table.numbers("fit_f_hz"))
+    mag = np.array(table.numbers("fit_mag_db", length=f.size))
+    phase = np.array(table.numbers("fit_phase_deg", length=f.size))
+    target = 10 ** (mag / 20) * np.exp(1j * np.deg2rad(phase))
+    h = sos_freq_response(sos, f, fs, delay)
+    gain = float(np.real(np.vdot(h, target)) / np.real(np.vdot(h, h)))
+    sos[0, :3] *= gain
+    return DiscreteTF.from_sos(sos, fs, delay, name)
+
+
+def build_gipsa(spec: Table, data_dir: str | os.PathLike | None = None) -> Plant:
+    """Build the GIPSA plant from its definition, official files when available.
+
+    Parameters
+    ----------
+    spec : Table
+        Parsed ``plants/gipsa_active_suspension.toml``.
+    data_dir : path, optional
+        Folder of the official files; defaults to the environment variable named in
+        ``official.env``. When neither is given, the project's own model is used.
+
+    Returns
+    -------
+    Plant
+    """
+    spec.check_keys({"plant", "official", "baseline", "own"})
+    p = spec.table("plant")
+    p.check_keys({"name", "builder", "description", "fs", "input_limit", "disturbance_limit",
+                  "residual_bound", "output_unit"})
+    fs = p.get("fs", float, positive=True)
+    official = spec.table("official")
+    official.check_keys({"env", "secondary", "primary", "noise"})
+    baseline = spec.table("baseline")
+    baseline.check_keys({"r", "s"})
+    controller = DiscreteTF(baseline.numbers("r"), baseline.numbers("s"), fs, "baseline controller")
+    if data_dir is None:
+        data_dir = os.environ.get(official.get("env", str, "ARB_GIPSA_DIR")) or None
+    own = spec.table("own")
+    own.check_keys({"noise", "secondary", "primary"})
+    if data_dir is not None:
+        folder = Path(data_dir)
+        if not folder.is_dir():
+            raise ConfigError(folder, "(folder)", "a folder holding the official model files")
+        sec = folder / official.get("secondary", str)
+        prim = folder / official.get("primary", str)
+        noise_file = folder / official.get("noise", str)
+        _check_ts(sec, fs)
+        _check_ts(prim, fs)
+        g = DiscreteTF(load_mat_vector(sec, "B"), load_mat_vector(sec, "A"), fs, "secondary path G")
+        w = DiscreteTF(load_mat_vector(prim, "Bp"), load_mat_vector(prim, "Ap"), fs, "primary path W")
+        noise = RecordedNoise(load_mat_vector(noise_file, "bruitbench"), "bruitbench")
+        model_source, noise_source = f"official:{folder.resolve()}", "official:bruitbench"
+    else:
+        g = own_path_model(own.table("secondary"), fs, "secondary path G (own model)")
+        w = own_path_model(own.table("primary"), fs, "primary path W (own model)")
+        nt = own.table("noise")
+        nt.check_keys({"std", "ma1"})
+        noise = MovingAverageNoise(nt.get("std", float, positive=True), nt.get("ma1", float, 0.0), "generated")
+        model_source, noise_source = "own", "generated:ma1-gaussian"
+    for label, tf in (("G", g), ("W", w)):
+        if not tf.is_stable:
+            raise ModelError(f"{model_source}: path {label} is unstable "
+                             f"(largest pole modulus {np.max(np.abs(tf.poles)):.6f})")
+    return Plant(
+        name=p.get("name", str), fs=fs, secondary=g, primary=w, nominal=g, controller=controller,
+        noise=noise, input_limit=p.get("input_limit", float, np.inf, positive=True),
+        disturbance_limit=p.get("disturbance_limit", float, np.inf, positive=True),
+        residual_bound=p.get("residual_bound", float, np.inf, positive=True),
+        model_source=model_source, noise_source=noise_source,
+        description=p.get("description", str, ""),
+    )

@@ -1,0 +1,836 @@
+"""Evaluation metrics of the GIPSA adaptive-regulation benchmark (Landau 2013).
+
+Pure functions (no I/O, no state) that turn recorded residual-force signals into
+the benchmark figures of merit: global attenuation (GA), the 2013 transient ratio
+and its score, the 2010 transient duration, the ``spectre_psd_rms`` PSD, the
+disturbance attenuation (DA), the maximum amplification (MA), the chirp measures
+of Chen & Tomizuka (2013, Table III) and the benchmark-satisfaction (BSI) forms.
+Definitions follow ``benchmark-protocol.md`` sections 3 and 4.
+
+Units and conventions
+---------------------
+* ``fs`` is in Hz, every time in s, every level in dB.
+* A signal is a 1-D float array whose sample ``k`` (0-based) is at ``t = k / fs``;
+  every record starts at ``t = 0``.
+* A window ``[a, b)`` covers the samples ``round(a*fs) ... round(b*fs) - 1``
+  (0-based; rounding is to the nearest integer, halves away from zero, so
+  ``round(17.0*800) = 13600`` exactly). With ``fs = 800`` the GA window
+  ``[17, 20)`` is 0-based samples 13600..15999, which is exactly the 1-based
+  samples ``Fs*(ED-3)+1 .. Fs*ED`` of GIPSA ``global_attenuation*.m``.
+* GIPSA ``transient_evaluation.m`` takes its windows one sample earlier
+  (1-based ``(DR-3)*Fs : DR*Fs-1``, i.e. 0-based 13599..15998);
+  :func:`transient_ratio` reproduces that form with ``gipsa_indexing=True``.
+* "Remove the mean over ``[0, t)``" means subtracting the mean of the samples
+  ``0 .. round(t*fs) - 1`` from the whole record. The GIPSA functions subtract the
+  mean of the vector they are given; in Chen's scripts that vector is the record
+  truncated at the disturbance removal, ``y(1:t_distOff*Fs)``, i.e. ``[0, 20)``.
+
+Validation
+----------
+Every function raises :class:`ValueError` with a one-line message naming the
+offending argument when a signal is not 1-D, is empty, holds NaN/Inf, is too short
+for a window, when a window is out of order (or starts before 0), or when a
+scalar parameter is out of range.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "window_slice",
+    "global_attenuation",
+    "transient_ratio",
+    "transient_score_pct",
+    "psd_db",
+    "disturbance_attenuation",
+    "max_amplification",
+    "energy",
+    "mean_square",
+    "max_abs",
+    "three_sigma",
+    "three_sigma_reduction_pct",
+    "transient_duration",
+    "ga_satisfaction_pct",
+    "da_satisfaction_pct",
+    "ma_satisfaction_pct",
+    "benchmark_satisfaction_pct",
+    "PSD_FLOOR",
+    "TRANSIENT_RATIO_FULL",
+    "TRANSIENT_RATIO_ZERO",
+]
+
+#: Floor applied to the PSD amplitude before ``20*log10`` so that an exactly zero
+#: bin gives ``20*log10(1e-300) = -6000 dB`` instead of ``-inf``.
+PSD_FLOOR = 1e-300
+#: Transient ratio at or below which the 2013 transient score is 100 %.
+TRANSIENT_RATIO_FULL = 1.21
+#: Transient ratio at or above which the 2013 transient score is 0 %.
+TRANSIENT_RATIO_ZERO = 2.42
+
+_DA_HALF_BAND_HZ = 2.0      # Chen: max(amp(abs(f - f0) < 2))
+_TD_THRESHOLD_IN = 2.17     # 2010 transient duration: |y| <= 2.17 sigma ...
+_TD_THRESHOLD_OUT = 4.0     # ... and fewer than 0.1 % of later samples above 4 sigma
+_TD_TOLERATED_FRACTION = 0.001
+
+
+# --------------------------------------------------------------------------- helpers
+def _signal(x: ArrayLike, name: str) -> NDArray[np.float64]:
+    """Return ``x`` as a 1-D finite float64 array or raise ValueError naming it."""
+    if np.iscomplexobj(x):
+        raise ValueError(f"{name} must be real-valued, got a complex array")
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a 1-D array of numbers ({exc})") from None
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be 1-D, got an array of shape {arr.shape}")
+    if arr.size == 0:
+        raise ValueError(f"{name} must not be empty")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or Inf")
+    return arr
+
+
+def _finite(value: float, name: str) -> float:
+    """Return ``value`` as a finite float or raise ValueError naming it."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    return v
+
+
+def _fs(fs: float) -> float:
+    v = _finite(fs, "fs")
+    if v <= 0.0:
+        raise ValueError(f"fs must be > 0 Hz, got {v}")
+    return v
+
+
+def _index(fs: float, t: float) -> int:
+    """Sample index ``round(t*fs)``, halves rounded away from zero."""
+    x = t * fs
+    return int(math.floor(x + 0.5)) if x >= 0 else -int(math.floor(-x + 0.5))
+
+
+def _bounds(fs: float, t_start: float, t_end: float, start_name: str, end_name: str
+            ) -> tuple[int, int]:
+    """Validated 0-based ``(i0, i1)`` of the window ``[t_start, t_end)``."""
+    a = _finite(t_start, start_name)
+    b = _finite(t_end, end_name)
+    if a < 0.0:
+        raise ValueError(f"{start_name} must be >= 0 s, got {a}")
+    if b <= a:
+        raise ValueError(f"{end_name} must be > {start_name} (window out of order): "
+                         f"[{a}, {b})")
+    i0, i1 = _index(fs, a), _index(fs, b)
+    if i1 <= i0:
+        raise ValueError(f"window [{start_name}, {end_name}) = [{a}, {b}) s holds no "
+                         f"sample at fs = {fs} Hz")
+    return i0, i1
+
+
+def _need(y: NDArray[np.float64], i1: int, name: str, fs: float, what: str) -> None:
+    if y.size < i1:
+        raise ValueError(f"{name} is too short for {what}: needs {i1} samples "
+                         f"({i1 / fs:g} s at {fs:g} Hz), got {y.size}")
+
+
+def _pair(window: Sequence[float], name: str = "window") -> tuple[float, float]:
+    try:
+        a, b = window
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (t_start, t_end), got {window!r}") from None
+    a = _finite(a, f"{name}[0]")
+    b = _finite(b, f"{name}[1]")
+    if a < 0.0 or b <= a:
+        raise ValueError(f"{name} must satisfy 0 <= t_start < t_end, got ({a}, {b})")
+    return a, b
+
+
+# --------------------------------------------------------------------------- windows
+def window_slice(fs: float, t_start: float, t_end: float) -> slice:
+    """Slice of the samples in the time window ``[t_start, t_end)``.
+
+    Parameters
+    ----------
+    fs : float
+        Sampling frequency in Hz (> 0).
+    t_start, t_end : float
+        Window bounds in s, ``0 <= t_start < t_end``.
+
+    Returns
+    -------
+    slice
+        ``slice(round(t_start*fs), round(t_end*fs))`` (0-based, end exclusive).
+
+    Raises
+    ------
+    ValueError
+        If ``fs`` is not positive, a bound is not finite, ``t_start < 0``,
+        ``t_end <= t_start`` or the window holds no sample.
+
+    Examples
+    --------
+    >>> window_slice(800.0, 17.0, 20.0)
+    slice(13600, 16000, None)
+    """
+    f = _fs(fs)
+    i0, i1 = _bounds(f, t_start, t_end, "t_start", "t_end")
+    return slice(i0, i1)
+
+
+def energy(y: ArrayLike, fs: float, t_start: float, t_end: float,
+           remove_mean_until: float | None = None) -> float:
+    """Squared 2-norm ``||y||^2`` over ``[t_start, t_end)``.
+
+    Parameters
+    ----------
+    y : array_like
+        1-D signal starting at t = 0.
+    fs : float
+        Sampling frequency in Hz.
+    t_start, t_end : float
+        Window in s.
+    remove_mean_until : float, optional
+        If given, the mean of ``y`` over ``[0, remove_mean_until)`` is subtracted
+        before squaring.
+
+    Returns
+    -------
+    float
+        ``sum(y[k]**2)`` over the window (units V^2 for a signal in V).
+    """
+    f = _fs(fs)
+    arr = _signal(y, "y")
+    i0, i1 = _bounds(f, t_start, t_end, "t_start", "t_end")
+    _need(arr, i1, "y", f, f"the window [{t_start}, {t_end}) s")
+    if remove_mean_until is not None:
+        _, m1 = _bounds(f, 0.0, remove_mean_until, "0", "remove_mean_until")
+        _need(arr, m1, "y", f, f"the mean window [0, {remove_mean_until}) s")
+        arr = arr - arr[:m1].mean()
+    seg = arr[i0:i1]
+    return float(np.dot(seg, seg))
+
+
+def mean_square(y: ArrayLike, fs: float, t_start: float, t_end: float) -> float:
+    """Mean square ``E(e^2)`` over ``[t_start, t_end)`` (Chen & Tomizuka, Table III).
+
+    Parameters
+    ----------
+    y : array_like
+        1-D signal starting at t = 0.
+    fs : float
+        Sampling frequency in Hz.
+    t_start, t_end : float
+        Window in s.
+
+    Returns
+    -------
+    float
+        ``mean(y[k]**2)`` over the window; no mean is removed.
+    """
+    f = _fs(fs)
+    arr = _signal(y, "y")
+    i0, i1 = _bounds(f, t_start, t_end, "t_start", "t_end")
+    _need(arr, i1, "y", f, f"the window [{t_start}, {t_end}) s")
+    seg = arr[i0:i1]
+    return float(np.dot(seg, seg) / seg.size)
+
+
+def max_abs(y: ArrayLike, fs: float, t_start: float, t_end: float) -> float:
+    """Maximum of ``|y|`` over ``[t_start, t_end)``.
+
+    Parameters
+    ----------
+    y : array_like
+        1-D signal starting at t = 0.
+    fs : float
+        Sampling frequency in Hz.
+    t_start, t_end : float
+        Window in s.
+
+    Returns
+    -------
+    float
+        ``max |y[k]|`` over the window.
+    """
+    f = _fs(fs)
+    arr = _signal(y, "y")
+    i0, i1 = _bounds(f, t_start, t_end, "t_start", "t_end")
+    _need(arr, i1, "y", f, f"the window [{t_start}, {t_end}) s")
+    return float(np.max(np.abs(arr[i0:i1])))
+
+
+# --------------------------------------------------------------------------- GA and transients
+def global_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
+                       t_off: float = 20.0) -> float:
+    """Global attenuation GA in dB (GIPSA ``global_attenuation*.m``, protocol 4.1).
+
+    ``GA = 20*log10(N2_ol / N2_cl)`` where ``N2`` is the squared 2-norm of a record
+    over the last 3 s before the disturbance removal, ``[t_off - 3, t_off)``, after
+    removing that record's mean over ``[0, t_off)``. Being 20*log10 of a ratio of
+    *squared* norms, GA is twice the usual power ratio in dB.
+
+    Parameters
+    ----------
+    y_ol, y_cl : array_like
+        Open- and closed-loop residual records (1-D, from t = 0, at least
+        ``round(t_off*fs)`` samples each; later samples are ignored).
+    fs : float
+        Sampling frequency in Hz.
+    t_off : float, default 20.0
+        Disturbance removal time ``ED`` in s (>= 3).
+
+    Returns
+    -------
+    float
+        GA in dB; ``+inf`` when the closed-loop window is exactly zero.
+
+    Raises
+    ------
+    ValueError
+        On invalid signals, ``t_off < 3``, records shorter than ``t_off``, or an
+        open-loop window of zero energy.
+
+    Notes
+    -----
+    With ``fs = 800`` and ``t_off = 20`` the window is 0-based samples
+    13600..15999, identical to GIPSA's 1-based ``Fs*(ED-3)+1 : Fs*ED``.
+    """
+    f = _fs(fs)
+    ol = _signal(y_ol, "y_ol")
+    cl = _signal(y_cl, "y_cl")
+    off = _finite(t_off, "t_off")
+    if off < 3.0:
+        raise ValueError(f"t_off must be >= 3 s (GA uses the last 3 s), got {off}")
+    i0, i1 = _bounds(f, off - 3.0, off, "t_off - 3", "t_off")
+    _need(ol, i1, "y_ol", f, f"t_off = {off} s")
+    _need(cl, i1, "y_cl", f, f"t_off = {off} s")
+    seg_ol = ol[i0:i1] - ol[:i1].mean()
+    seg_cl = cl[i0:i1] - cl[:i1].mean()
+    n2_ol = float(np.dot(seg_ol, seg_ol))
+    n2_cl = float(np.dot(seg_cl, seg_cl))
+    if n2_ol == 0.0:
+        raise ValueError("y_ol has zero energy in the GA window [t_off-3, t_off)")
+    if n2_cl == 0.0:
+        return math.inf
+    return 20.0 * math.log10(n2_ol / n2_cl)
+
+
+def transient_ratio(y: ArrayLike, fs: float, t_on: float = 5.0, t_off: float = 20.0,
+                    gipsa_indexing: bool = False) -> float:
+    """Transient ratio of GIPSA ``transient_evaluation.m`` (2013, protocol 4.3).
+
+    ``ratio = ||y||^2 over [t_on+2, t_on+5) / ||y||^2 over [t_off-3, t_off)``
+    after removing the mean of ``y`` over ``[0, t_off)``.
+
+    Parameters
+    ----------
+    y : array_like
+        Closed-loop residual record (1-D, from t = 0, at least ``round(t_off*fs)``
+        samples).
+    fs : float
+        Sampling frequency in Hz.
+    t_on : float, default 5.0
+        Disturbance start ``Td`` in s (>= 0).
+    t_off : float, default 20.0
+        Disturbance removal ``DR`` in s; ``t_on + 5 <= t_off`` is required so that
+        the transient window ends before the disturbance is removed.
+    gipsa_indexing : bool, default False
+        False: both windows follow the module convention (0-based
+        ``round(a*fs) .. round(b*fs)-1``, the same samples as GA).
+        True: reproduce ``transient_evaluation.m`` exactly, whose 1-based
+        ``y((DR-3)*Fs : DR*Fs-1)`` and ``y((Td+2)*Fs : (Td+5)*Fs-1)`` are one sample
+        earlier, i.e. 0-based ``round(a*fs)-1 .. round(b*fs)-2``.
+
+    Returns
+    -------
+    float
+        The ratio (dimensionless); 1.21 or less scores 100 %
+        (:func:`transient_score_pct`).
+
+    Raises
+    ------
+    ValueError
+        On invalid signals, windows out of order, a record shorter than ``t_off``,
+        or a residual window of zero energy.
+    """
+    f = _fs(fs)
+    arr = _signal(y, "y")
+    on = _finite(t_on, "t_on")
+    off = _finite(t_off, "t_off")
+    if on < 0.0:
+        raise ValueError(f"t_on must be >= 0 s, got {on}")
+    if on + 5.0 > off:
+        raise ValueError(f"t_off must be >= t_on + 5 s (windows out of order): "
+                         f"t_on = {on}, t_off = {off}")
+    r0, r1 = _bounds(f, off - 3.0, off, "t_off - 3", "t_off")
+    a0, a1 = _bounds(f, on + 2.0, on + 5.0, "t_on + 2", "t_on + 5")
+    _need(arr, r1, "y", f, f"t_off = {off} s")
+    shift = 1 if gipsa_indexing else 0
+    if min(r0, a0) - shift < 0:
+        raise ValueError("gipsa_indexing needs windows starting at sample 1 or later "
+                         f"(t_on + 2 = {on + 2.0} s at fs = {f} Hz)")
+    yc = arr - arr[:r1].mean()
+    res = yc[r0 - shift:r1 - shift]
+    tr = yc[a0 - shift:a1 - shift]
+    e_res = float(np.dot(res, res))
+    if e_res == 0.0:
+        raise ValueError("y has zero energy in the residual window [t_off-3, t_off)")
+    return float(np.dot(tr, tr)) / e_res
+
+
+def transient_score_pct(ratio: float) -> float:
+    """Transient percentage of ``transient_evaluation.m`` ("percentage of BSI").
+
+    Parameters
+    ----------
+    ratio : float
+        Transient ratio from :func:`transient_ratio` (>= 0).
+
+    Returns
+    -------
+    float
+        100 for ``ratio <= 1.21``, ``(2.42 - ratio)/1.21*100`` for
+        ``1.21 < ratio < 2.42``, 0 for ``ratio >= 2.42``.
+    """
+    r = _finite(ratio, "ratio")
+    if r < 0.0:
+        raise ValueError(f"ratio must be >= 0, got {r}")
+    if r <= TRANSIENT_RATIO_FULL:
+        return 100.0
+    if r >= TRANSIENT_RATIO_ZERO:
+        return 0.0
+    return (TRANSIENT_RATIO_ZERO - r) / TRANSIENT_RATIO_FULL * 100.0
+
+
+def transient_duration(y: ArrayLike, fs: float, t_on: float = 5.0,
+                       t_end: float = 20.0) -> float:
+    """Transient duration, 2010 GIPSA definition (``transient_duration.m``, protocol 4.2).
+
+    With ``sigma`` the standard deviation of ``y`` over the last 3 s before
+    ``t_end``, TD is the first time ``t_k = k/fs >= t_on`` at which
+    ``|y[k]| <= 2.17*sigma`` and such that, of the samples ``k .. round(t_end*fs)-1``,
+    strictly fewer than 0.1 % exceed ``4*sigma`` in magnitude; TD = ``t_k - t_on``.
+
+    Parameters
+    ----------
+    y : array_like
+        Closed-loop residual record (1-D, from t = 0, at least ``round(t_end*fs)``
+        samples; later samples are ignored).
+    fs : float
+        Sampling frequency in Hz.
+    t_on : float, default 5.0
+        Disturbance start ``Td`` in s (>= 0, < ``t_end``).
+    t_end : float, default 20.0
+        End of the analysed record ``ED`` in s (>= 3); 20 s (disturbance removal)
+        in the 2013 simple step test.
+
+    Returns
+    -------
+    float
+        TD in s, or NaN when no sample satisfies the test (MATLAB raises
+        "Algorithm does not converge" there).
+
+    Notes
+    -----
+    As in the MATLAB source, the record mean over ``[0, t_end)`` is removed first
+    and ``sigma = sqrt(var(...))`` uses the sample variance (ddof = 1).
+    Differences from the MATLAB loop, which are convention choices:
+
+    * MATLAB scans from the first sample of the record; here the scan starts at
+      ``t_on`` (with a disturbance present, earlier candidates fail the 0.1 % test
+      in practice anyway).
+    * MATLAB returns ``(l+1)/Fs - Td`` for the 1-based hit ``l``, i.e. two samples
+      (2.5 ms at 800 Hz) later than ``t_k - t_on`` here, with ``t_k = (l-1)/Fs``.
+
+    The suffix counts of exceedances are computed with a reversed cumulative sum,
+    so the cost is O(N).
+    """
+    f = _fs(fs)
+    arr = _signal(y, "y")
+    on = _finite(t_on, "t_on")
+    end = _finite(t_end, "t_end")
+    if on < 0.0:
+        raise ValueError(f"t_on must be >= 0 s, got {on}")
+    if end <= on:
+        raise ValueError(f"t_end must be > t_on (windows out of order): "
+                         f"t_on = {on}, t_end = {end}")
+    if end < 3.0:
+        raise ValueError(f"t_end must be >= 3 s (sigma uses the last 3 s), got {end}")
+    r0, n = _bounds(f, end - 3.0, end, "t_end - 3", "t_end")
+    _need(arr, n, "y", f, f"t_end = {end} s")
+    if n - r0 < 2:
+        raise ValueError(f"fs is too low: the last 3 s before t_end hold {n - r0} "
+                         "sample(s), need >= 2")
+    yc = arr[:n] - arr[:n].mean()
+    sigma = float(np.std(yc[r0:n], ddof=1))
+    mag = np.abs(yc)
+    exceed = (mag > _TD_THRESHOLD_OUT * sigma).astype(np.int64)
+    suffix_count = np.cumsum(exceed[::-1])[::-1]          # exceedances in k..n-1
+    suffix_len = n - np.arange(n)                          # samples in k..n-1
+    ok = (mag <= _TD_THRESHOLD_IN * sigma) & (suffix_count < suffix_len * _TD_TOLERATED_FRACTION)
+    k_on = max(0, min(n, int(math.ceil(on * f - 1e-9))))   # first sample with k/fs >= t_on
+    hits = np.flatnonzero(ok[k_on:])
+    if hits.size == 0:
+        return math.nan
+    return (k_on + int(hits[0])) / f - on
+
+
+# --------------------------------------------------------------------------- spectra
+def _hanning(nfft: int) -> NDArray[np.float64]:
+    """MATLAB ``hanning(nfft)``: symmetric, without the zero end points."""
+    k = np.arange(1, nfft + 1, dtype=np.float64)
+    return 0.5 * (1.0 - np.cos(2.0 * np.pi * k / (nfft + 1)))
+
+
+def _nfft(nfft: int) -> int:
+    if isinstance(nfft, bool) or not isinstance(nfft, (int, np.integer)):
+        raise ValueError(f"nfft must be an integer, got {nfft!r}")
+    n = int(nfft)
+    if n < 2 or n % 2:
+        raise ValueError(f"nfft must be an even integer >= 2, got {n}")
+    return n
+
+
+def _psd_db(x: NDArray[np.float64], fs: float, nfft: int, name: str
+            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    half = nfft // 2
+    n_seg = (x.size - half) // half                       # fix((N - nfft/2)/(nfft/2))
+    if n_seg < 1:
+        raise ValueError(f"{name} is too short for the PSD: needs >= nfft = {nfft} "
+                         f"samples, got {x.size}")
+    w = _hanning(nfft)
+    starts = np.arange(n_seg) * half
+    segs = x[starts[:, None] + np.arange(nfft)[None, :]]   # (n_seg, nfft), no detrending
+    spec = np.fft.rfft(segs * w, axis=1)                   # bins 0 .. nfft/2
+    mean_sq = np.mean(spec.real ** 2 + spec.imag ** 2, axis=0)
+    # Pxx = mean|X|^2/||w||^2; amplitude = 2*sqrt(Pxx*||w||^2/(sum w)^2)/sqrt(2)
+    amplitude = np.sqrt(2.0 * mean_sq) / w.sum()
+    level = 20.0 * np.log10(np.maximum(amplitude, PSD_FLOOR))
+    freqs = np.arange(half + 1, dtype=np.float64) * (fs / nfft)
+    return freqs, level
+
+
+def psd_db(x: ArrayLike, fs: float, nfft: int = 512
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """RMS amplitude spectrum in dB(Vrms), as GIPSA ``spectre_psd_rms.m``.
+
+    The routine calls MATLAB's (legacy) ``psd(x, nfft, Fs, hanning(nfft), nfft/2)``
+    and rescales it to the RMS amplitude of a sine:
+
+    * window ``w = hanning(nfft)`` = ``0.5*(1 - cos(2*pi*k/(nfft+1)))``, k = 1..nfft
+      (symmetric, no zero end points; ``scipy.signal.windows.hann(nfft+2)[1:-1]``);
+    * segments of ``nfft`` samples with 50 % overlap, starting at sample 0; their
+      number is ``fix((N - nfft/2)/(nfft/2))``; trailing samples are unused;
+    * no detrending;
+    * ``Pxx = mean_segments |FFT(w*x_seg)|^2 / ||w||^2`` (one-sided bins, not doubled);
+    * amplitude ``= 2*sqrt(Pxx*||w||^2/(sum w)^2)/sqrt(2)``, level ``= 20*log10``.
+
+    A sine of amplitude A centred on a bin reads ``20*log10(A/sqrt(2))`` there. The
+    DC and Nyquist bins carry the same factor 2 as the others (as in the MATLAB
+    routine).
+
+    Parameters
+    ----------
+    x : array_like
+        1-D signal (at least ``nfft`` samples).
+    fs : float
+        Sampling frequency in Hz.
+    nfft : int, default 512
+        Segment / FFT length (even).
+
+    Returns
+    -------
+    freqs_hz : ndarray
+        ``k*fs/nfft`` for k = 0..nfft/2.
+    level_db : ndarray
+        Level in dB(Vrms) for a signal in V. Amplitudes are floored at
+        :data:`PSD_FLOOR` (1e-300) before the logarithm, so an exactly zero bin
+        reads -6000 dB instead of -inf.
+    """
+    f = _fs(fs)
+    n = _nfft(nfft)
+    arr = _signal(x, "x")
+    return _psd_db(arr, f, n, "x")
+
+
+def _window_psds(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
+                 window: Sequence[float], nfft: int
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    f = _fs(fs)
+    n = _nfft(nfft)
+    ol = _signal(y_ol, "y_ol")
+    cl = _signal(y_cl, "y_cl")
+    a, b = _pair(window)
+    i0, i1 = _bounds(f, a, b, "window[0]", "window[1]")
+    _need(ol, i1, "y_ol", f, f"window = ({a}, {b}) s")
+    _need(cl, i1, "y_cl", f, f"window = ({a}, {b}) s")
+    freqs, p_ol = _psd_db(ol[i0:i1], f, n, "y_ol window")
+    _, p_cl = _psd_db(cl[i0:i1], f, n, "y_cl window")
+    return freqs, p_ol, p_cl
+
+
+def disturbance_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
+                            freqs_hz: ArrayLike, window: Sequence[float] = (16.0, 19.0),
+                            nfft: int = 512) -> NDArray[np.float64]:
+    """Disturbance attenuation DA per tone in dB (Chen's implementation, protocol 4.5).
+
+    Both records' :func:`psd_db` are computed over ``window`` only. For each tone,
+    the bin of the open-loop peak among bins with ``|f - tone| < 2 Hz`` (strict, as
+    in Chen's ``abs(specY.f - freq_test(ii)) < 2``; first bin on ties) is found and
+    ``DA = PSD_ol - PSD_cl`` at that bin.
+
+    Parameters
+    ----------
+    y_ol, y_cl : array_like
+        Open- and closed-loop residual records (1-D, from t = 0).
+    fs : float
+        Sampling frequency in Hz.
+    freqs_hz : array_like
+        Disturbance frequencies in Hz (scalar or 1-D).
+    window : (float, float), default (16.0, 19.0)
+        PSD window ``[t_start, t_end)`` in s (Chen: 16-19 s).
+    nfft : int, default 512
+        FFT length (1.5625 Hz bins at 800 Hz).
+
+    Returns
+    -------
+    ndarray
+        DA in dB, one value per tone (shape ``(n_tones,)``).
+
+    Notes
+    -----
+    Chen's script takes ``16/Ts:19/Ts`` (1-based 12800..15200, 2401 samples); the
+    module convention takes 0-based 12800..15199. Both give 8 segments, which start
+    one sample apart.
+    """
+    freqs, p_ol, p_cl = _window_psds(y_ol, y_cl, fs, window, nfft)
+    tones = np.atleast_1d(np.asarray(freqs_hz, dtype=np.float64))
+    if tones.ndim != 1 or tones.size == 0:
+        raise ValueError("freqs_hz must be a scalar or a non-empty 1-D array")
+    if not np.all(np.isfinite(tones)):
+        raise ValueError("freqs_hz contains NaN or Inf")
+    out = np.empty(tones.size)
+    for j, tone in enumerate(tones):
+        band = np.flatnonzero(np.abs(freqs - tone) < _DA_HALF_BAND_HZ)
+        if band.size == 0:
+            raise ValueError(f"freqs_hz: no PSD bin within 2 Hz of {tone} Hz "
+                             f"(bins 0..{freqs[-1]} Hz)")
+        k = band[np.argmax(p_ol[band])]
+        out[j] = p_ol[k] - p_cl[k]
+    return out
+
+
+def max_amplification(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
+                      window: Sequence[float] = (16.0, 19.0), nfft: int = 512,
+                      f_min: float = 14.0) -> tuple[float, float]:
+    """Maximum amplification MA in dB and its frequency (Chen's implementation, 4.6).
+
+    ``MA = max(PSD_cl - PSD_ol)`` over the bins with ``f >= f_min``, both PSDs
+    (:func:`psd_db`) taken over ``window``. With 1.5625 Hz bins and
+    ``f_min = 14`` the first bin used is 14.0625 Hz, Chen's MATLAB index 10.
+
+    Parameters
+    ----------
+    y_ol, y_cl : array_like
+        Open- and closed-loop residual records (1-D, from t = 0).
+    fs : float
+        Sampling frequency in Hz.
+    window : (float, float), default (16.0, 19.0)
+        PSD window ``[t_start, t_end)`` in s.
+    nfft : int, default 512
+        FFT length.
+    f_min : float, default 14.0
+        Lowest bin frequency considered, in Hz.
+
+    Returns
+    -------
+    ma_db : float
+        Maximum of ``PSD_cl - PSD_ol`` in dB (negative if the closed loop is below
+        the open loop everywhere).
+    f_hz : float
+        Frequency of that bin (the first one on ties).
+    """
+    freqs, p_ol, p_cl = _window_psds(y_ol, y_cl, fs, window, nfft)
+    fmin = _finite(f_min, "f_min")
+    band = np.flatnonzero(freqs >= fmin)
+    if band.size == 0:
+        raise ValueError(f"f_min = {fmin} Hz is above the last PSD bin ({freqs[-1]} Hz)")
+    diff = p_cl[band] - p_ol[band]
+    j = int(np.argmax(diff))
+    return float(diff[j]), float(freqs[band[j]])
+
+
+# --------------------------------------------------------------------------- 3 sigma
+def three_sigma(x: ArrayLike) -> float:
+    """Three times the population standard deviation (ddof = 0).
+
+    Parameters
+    ----------
+    x : array_like
+        1-D signal.
+
+    Returns
+    -------
+    float
+        ``3 * std(x, ddof=0)``.
+    """
+    arr = _signal(x, "x")
+    return 3.0 * float(np.std(arr, ddof=0))
+
+
+def three_sigma_reduction_pct(x_ol: ArrayLike, x_cl: ArrayLike) -> float:
+    """Reduction of the 3-sigma value from open to closed loop, in percent.
+
+    Parameters
+    ----------
+    x_ol, x_cl : array_like
+        Open- and closed-loop signals (1-D, same window chosen by the caller).
+
+    Returns
+    -------
+    float
+        ``100 * (1 - 3sigma_cl / 3sigma_ol)``; negative when the closed loop is larger.
+    """
+    s_ol = three_sigma(_signal(x_ol, "x_ol"))
+    s_cl = three_sigma(_signal(x_cl, "x_cl"))
+    if s_ol == 0.0:
+        raise ValueError("x_ol has zero standard deviation")
+    return 100.0 * (1.0 - s_cl / s_ol)
+
+
+# --------------------------------------------------------------------------- BSI
+def _spec(spec_db: float) -> float:
+    s = _finite(spec_db, "spec_db")
+    if s <= 0.0:
+        raise ValueError(f"spec_db must be > 0 dB, got {s}")
+    return s
+
+
+def _measured(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    arr = np.asarray(value, dtype=np.float64)
+    if np.any(np.isnan(arr)):
+        raise ValueError(f"{name} contains NaN")
+    return arr
+
+
+def _out(arr: NDArray[np.float64]) -> float | NDArray[np.float64]:
+    return float(arr) if arr.ndim == 0 else arr
+
+
+def ga_satisfaction_pct(ga_db: ArrayLike, spec_db: float = 30.0
+                        ) -> float | NDArray[np.float64]:
+    """BSI percentage of the global-attenuation criterion (a minimum spec).
+
+    100 when ``ga_db >= spec_db``, else ``100 - (spec_db - ga_db)/spec_db*100``,
+    floored at 0. This is the [R]-tagged form of protocol section 4.7: it is
+    **unverified** against the EJC benchmark paper (doi 10.1016/j.ejcon.2013.05.007),
+    as is the 30 dB level-1 spec.
+
+    Parameters
+    ----------
+    ga_db : float or array_like
+        Measured GA in dB (``+inf`` allowed).
+    spec_db : float, default 30.0
+        Required minimum GA in dB (> 0).
+
+    Returns
+    -------
+    float or ndarray
+        Percentage in [0, 100], element-wise for arrays.
+    """
+    s = _spec(spec_db)
+    g = _measured(ga_db, "ga_db")
+    pct = np.where(g >= s, 100.0, 100.0 - np.abs(s - g) / s * 100.0)
+    return _out(np.maximum(pct, 0.0))
+
+
+def da_satisfaction_pct(da_db: ArrayLike, spec_db: float = 40.0
+                        ) -> float | NDArray[np.float64]:
+    """BSI percentage of the disturbance-attenuation criterion (a minimum spec).
+
+    100 when ``da_db >= spec_db``, else ``100 - (spec_db - da_db)/spec_db*100``,
+    floored at 0. This is the [R]-tagged form of protocol section 4.7: it is
+    **unverified** against the EJC benchmark paper, as is the 40 dB spec.
+
+    Parameters
+    ----------
+    da_db : float or array_like
+        Measured DA in dB, one per tone.
+    spec_db : float, default 40.0
+        Required minimum DA in dB (> 0).
+
+    Returns
+    -------
+    float or ndarray
+        Percentage in [0, 100], element-wise for arrays.
+    """
+    s = _spec(spec_db)
+    d = _measured(da_db, "da_db")
+    pct = np.where(d >= s, 100.0, 100.0 - np.abs(s - d) / s * 100.0)
+    return _out(np.maximum(pct, 0.0))
+
+
+def ma_satisfaction_pct(ma_db: ArrayLike, spec_db: float = 6.0
+                        ) -> float | NDArray[np.float64]:
+    """BSI percentage of the maximum-amplification criterion (a maximum spec).
+
+    100 when ``ma_db <= spec_db``, else ``100 - (ma_db - spec_db)/spec_db*100``,
+    floored at 0. This is the [R]-tagged form of protocol section 4.7: it is
+    **unverified** against the EJC benchmark paper, as are the 6/7/9 dB specs of
+    levels 1/2/3.
+
+    Parameters
+    ----------
+    ma_db : float or array_like
+        Measured MA in dB.
+    spec_db : float, default 6.0
+        Allowed maximum MA in dB (> 0).
+
+    Returns
+    -------
+    float or ndarray
+        Percentage in [0, 100], element-wise for arrays.
+    """
+    s = _spec(spec_db)
+    m = _measured(ma_db, "ma_db")
+    pct = np.where(m <= s, 100.0, 100.0 - np.abs(m - s) / s * 100.0)
+    return _out(np.maximum(pct, 0.0))
+
+
+def benchmark_satisfaction_pct(scores: Iterable[ArrayLike] | ArrayLike) -> float:
+    """Benchmark satisfaction index: the mean of the given percentages.
+
+    Parameters
+    ----------
+    scores : iterable of float or array_like
+        Criterion percentages (scalars or arrays, flattened together), e.g. the
+        GA, DA, MA and transient scores over the tested frequencies. Weighting
+        across criteria is the caller's choice ([R], protocol 4.7).
+
+    Returns
+    -------
+    float
+        Arithmetic mean of all given percentages.
+    """
+    if isinstance(scores, np.ndarray):
+        parts = [scores]
+    elif np.isscalar(scores):
+        parts = [np.asarray(scores)]
+    else:
+        parts = [np.asarray(s, dtype=np.float64) for s in scores]
+    flat = (np.concatenate([np.ravel(p).astype(np.float64) for p in parts])
+            if parts else np.empty(0))
+    if flat.size == 0:
+        raise ValueError("scores must hold at least one percentage")
+    if not np.all(np.isfinite(flat)):
+        raise ValueError("scores contains NaN or Inf")
+    return float(flat.mean())

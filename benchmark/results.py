@@ -1,0 +1,188 @@
+"""Result files: atomic writes, per-run rows, the summary tables.
+
+Layout of ``<out>/<suite>/``::
+
+    spec.json             frozen specification of the sweep (suite, plant, algorithms, seed)
+    runs/<alg>/<test>.json one row per (algorithm, test), written when the run ends
+    traces/<alg>/<test>.npz  residual, control and diagnostics of the run
+    summary.csv           every row, one column per metric (units in the names)
+    summary.md            the same as Markdown tables per test kind, laid out as
+                          the tables of Chen & Tomizuka (2013)
+
+Every file is written to a temporary file in the same folder and renamed, so a crash
+never leaves a half-written table and a rerun resumes from the rows present.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "save_trace", "load_trace",
+           "slug", "summary_frame", "write_summary", "markdown_summary", "DESCRIPTIVE_COLUMNS"]
+
+DESCRIPTIVE_COLUMNS = ("suite", "test_id", "test_kind", "tones_hz", "plant", "plant_model",
+                       "noise_source", "algorithm", "algorithm_label", "params", "seed")
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write text (UTF-8) atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _plain(value):
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return None if math.isnan(v) else v
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def write_json(path: Path, data) -> None:
+    """Write plain data as JSON atomically (NaN written as null)."""
+    atomic_write_text(path, json.dumps(_plain(data), indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+
+def save_trace(path: Path, **arrays) -> None:
+    """Save named arrays as an ``.npz`` atomically (scalars become 0-d arrays)."""
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def load_trace(path: Path) -> dict[str, np.ndarray]:
+    """Load a trace saved by :func:`save_trace` (plain arrays only, no pickles)."""
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+def slug(text: str) -> str:
+    """File-name-safe form of an algorithm label or test id."""
+    return re.sub(r"[^A-Za-z0-9._=-]+", "_", text).strip("_") or "_"
+
+
+def _column_order(columns: Iterable[str]) -> list[str]:
+    cols = list(dict.fromkeys(columns))
+    head = [c for c in DESCRIPTIVE_COLUMNS if c in cols]
+    tail = [c for c in ("wall_s", "us_per_sample", "error") if c in cols]
+    middle = [c for c in cols if c not in head and c not in tail]
+    return head + middle + tail
+
+
+def summary_frame(rows: list[dict]) -> pd.DataFrame:
+    """Rows as a DataFrame with descriptive columns first and ``error`` last."""
+    frame = pd.DataFrame(rows)
+    if "error" not in frame:
+        frame["error"] = ""
+    frame["error"] = frame["error"].fillna("")
+    return frame[_column_order(frame.columns)]
+
+
+def _fmt(value, scale: float = 1.0, digits: int = 2) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    if isinstance(value, str):
+        return value
+    return f"{value * scale:.{digits}f}"
+
+
+def _table(header: list[str], lines: list[list[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(line) + " |" for line in lines]
+    return "\n".join(out)
+
+
+def markdown_summary(frame: pd.DataFrame, title: str) -> str:
+    """Markdown tables per test kind, columns as in Tables I-VII of the 2013 seed."""
+    parts = [f"# {title}", ""]
+    meta = frame.iloc[0] if len(frame) else None
+    if meta is not None:
+        parts += [f"Plant `{meta['plant']}` (model: {meta['plant_model']}; noise: {meta['noise_source']}), "
+                  f"seed {meta['seed']}. Energies ‖e‖² in 1e-3 V², amplitudes in 1e-3 V, "
+                  "E(e²) in 1e-6 V²; (1) first 3 s after the disturbance starts, (2) last 3 s before it stops.", ""]
+    ok = frame[frame["error"] == ""]
+    steps = ok[ok["test_kind"] == "simple_step"]
+    if len(steps):
+        n_da = max((int(c.split("_")[1]) for c in steps.columns if re.fullmatch(r"da_\d+_db", c)), default=0)
+        header = ["algorithm", "freq. (Hz)", "GA (dB)", "GA noise-only (dB)"]
+        header += [f"DA{i} (dB)" for i in range(1, n_da + 1)] if n_da > 1 else ["DA (dB)"]
+        header += ["max. amp. (dB)", "@ (Hz)", "‖e‖² (1)", "‖e‖² (2)", "max e", "T ratio",
+                   "BSI (%)", "us/sample"]
+        lines = []
+        for _, r in steps.iterrows():
+            line = [r["algorithm_label"], r["tones_hz"].replace(";", ","), _fmt(r["ga_db"]),
+                    _fmt(r["ga_noise_only_db"])]
+            line += [_fmt(r.get(f"da_{i}_db")) for i in range(1, max(n_da, 1) + 1)]
+            line += [_fmt(r["ma_db"]), _fmt(r["ma_hz"]), _fmt(r["e2_transient"], 1e3),
+                     _fmt(r["e2_residual"], 1e3), _fmt(r["max_abs_e"], 1e3), _fmt(r["t_ratio"], digits=4),
+                     _fmt(r.get("bsi_pct"), digits=1), _fmt(r.get("us_per_sample"), digits=3)]
+            lines.append(line)
+        parts += ["## Simple step tests (as Tables II, IV, VI)", "", _table(header, lines), ""]
+    changes = ok[ok["test_kind"] == "step_change"]
+    if len(changes):
+        lines = []
+        for _, r in changes.iterrows():
+            j = 1
+            while f"step{j}_hz" in r and isinstance(r[f"step{j}_hz"], str):
+                lines.append([r["algorithm_label"], r["test_id"], r[f"step{j}_hz"].replace("->", " -> "),
+                              _fmt(r[f"e2_step{j}"], 1e3), _fmt(r[f"max_abs_step{j}"], 1e3)])
+                j += 1
+        parts += ["## Step frequency changes (as Tables I, V, VII)", "",
+                  _table(["algorithm", "test", "freq. (Hz)", "‖e‖² (1) (3 s)", "max e (1 s)"], lines), ""]
+    chirps = ok[ok["test_kind"] == "chirp"]
+    if len(chirps):
+        lines = [[r["algorithm_label"], r["tones_hz"].replace(";", ", "), _fmt(r.get("max_abs_up"), 1e3),
+                  _fmt(r.get("max_abs_down"), 1e3), _fmt(r.get("ms_up"), 1e6), _fmt(r.get("ms_down"), 1e6),
+                  _fmt(r["ga_db"])] for _, r in chirps.iterrows()]
+        parts += ["## Chirp tests (as Table III)", "",
+                  _table(["algorithm", "bands (Hz)", "max e up", "max e down", "E(e^2) up", "E(e^2) down",
+                          "GA final hold (dB)"], lines), ""]
+    failed = frame[frame["error"] != ""]
+    if len(failed):
+        parts += ["## Failed runs", "",
+                  _table(["algorithm", "test", "error"],
+                         [[r["algorithm_label"], r["test_id"], r["error"]] for _, r in failed.iterrows()]), ""]
+    return "\n".join(parts)
+
+
+def write_summary(folder: Path, rows: list[dict], title: str) -> pd.DataFrame:
+    """Write ``summary.csv`` and ``summary.md`` in ``folder``; return the frame."""
+    frame = summary_frame(rows)
+    atomic_write_text(Path(folder) / "summary.csv", frame.to_csv(index=False))
+    atomic_write_text(Path(folder) / "summary.md", markdown_summary(frame, title))
+    return frame
