@@ -613,7 +613,12 @@ def disturbance_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
     one sample apart.
     """
     freqs, p_ol, p_cl = _window_psds(y_ol, y_cl, fs, window, nfft)
-    tones = np.atleast_1d(np.asarray(freqs_hz, dtype=np.float64))
+    if np.iscomplexobj(freqs_hz):
+        raise ValueError("freqs_hz must be real-valued")
+    try:
+        tones = np.atleast_1d(np.asarray(freqs_hz, dtype=np.float64))
+    except (TypeError, ValueError):
+        raise ValueError(f"freqs_hz must be numbers in Hz, got {freqs_hz!r}") from None
     if tones.ndim != 1 or tones.size == 0:
         raise ValueError("freqs_hz must be a scalar or a non-empty 1-D array")
     if not np.all(np.isfinite(tones)):

@@ -233,14 +233,19 @@ def _real_sections(p: FloatArray) -> tuple[float, list[FloatArray]]:
     real roots, ``[1, -r, 0]`` for a left-over real root, and ``[0, 1, 0]`` /
     ``[0, 0, 1]`` (pure delays) for leading zero coefficients.  Roots are the
     z-plane zeros from :func:`numpy.roots` (companion-matrix eigenvalues,
-    which come in exact conjugate pairs for real input).
+    which come in exact conjugate pairs for real input).  Leading
+    coefficients below ``32 eps`` times the largest one are treated as zero
+    (delays).
     """
     p = np.asarray(p, dtype=float)
     nz = np.flatnonzero(p)
     if nz.size == 0:
         return 0.0, []
     p = p[: nz[-1] + 1]          # trailing zeros only lower the degree
-    delay = int(nz[0])
+    # A leading coefficient at rounding level (e.g. a_1 = -2 sum cos(w_i) = 0
+    # for tones symmetric about pi/2) is a delay, not a root near infinity.
+    big = np.flatnonzero(np.abs(p) > _NEGLIGIBLE * np.max(np.abs(p)))
+    delay = int(big[0])
     q = p[delay:]
     gain = float(q[0])
     roots = np.roots(q) if q.size > 1 else np.zeros(0)
@@ -259,6 +264,9 @@ def _real_sections(p: FloatArray) -> tuple[float, list[FloatArray]]:
     if len(firsts) % 2:
         sections.append(np.concatenate([firsts[-1], [0.0]]))
     return gain, sections
+
+
+_NEGLIGIBLE = 32.0 * np.finfo(float).eps
 
 
 def _pad3(p: FloatArray) -> FloatArray:
@@ -356,7 +364,7 @@ def params_to_polynomial(theta: ArrayLike) -> FloatArray:
 
 
 def frequencies_from_params(
-    theta: ArrayLike, on_invalid: OnInvalid = "clip", tol: float = 1e-7
+    theta: ArrayLike, on_invalid: OnInvalid = "clip", tol: float = 1e-6
 ) -> FloatArray:
     """Tone frequencies (rad/sample, ascending) from ``theta = [a_1..a_n]``.
 

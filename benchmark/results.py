@@ -96,11 +96,27 @@ def slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._=-]+", "_", text).strip("_") or "_"
 
 
+_METRIC_ORDER = ("ga_db", "ga_noise_only_db", "da_min_db", "da_", "ma_db", "ma_hz", "t_ratio",
+                 "t_score_pct", "e2_transient", "e2_residual", "max_abs_e", "transient_duration_s",
+                 "sigma3_ol", "sigma3_cl", "sigma3_reduction_pct", "step", "e2_step", "max_abs_step",
+                 "ms_", "max_abs_up", "max_abs_down", "bsi_")
+
+
+def _metric_rank(column: str) -> tuple:
+    for i, prefix in enumerate(_METRIC_ORDER):
+        if column == prefix or (prefix.endswith("_") or prefix in ("step", "e2_step", "max_abs_step")) \
+                and column.startswith(prefix):
+            digits = "".join(ch for ch in column if ch.isdigit())
+            return (i, int(digits) if digits else 0, column)
+    return (len(_METRIC_ORDER), 0, column)
+
+
 def _column_order(columns: Iterable[str]) -> list[str]:
+    """Descriptive columns, metrics in a fixed order, then timing and ``error``."""
     cols = list(dict.fromkeys(columns))
     head = [c for c in DESCRIPTIVE_COLUMNS if c in cols]
     tail = [c for c in ("wall_s", "us_per_sample", "error") if c in cols]
-    middle = [c for c in cols if c not in head and c not in tail]
+    middle = sorted((c for c in cols if c not in head and c not in tail), key=_metric_rank)
     return head + middle + tail
 
 

@@ -25,7 +25,7 @@ from . import __version__
 from .algorithms.base import parameter_label
 from .errors import BenchmarkError
 from .plant import Plant, derive_rng
-from .registry import DEFAULT_PLANT, algorithm_names, load_plant, make_algorithm
+from .registry import DEFAULT_PLANT, algorithm_class, algorithm_names, load_plant, make_algorithm
 from .results import load_trace, save_trace, slug, write_json, write_summary
 from .scenarios import Suite, TestSpec, disturbance, load_suite
 from .scoring import score_test
@@ -85,6 +85,14 @@ def _describe_row(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmC
     }
 
 
+def effective_params(suite: Suite, choice: AlgorithmChoice) -> dict:
+    """Suite defaults (``[algorithm_defaults]``) the algorithm knows, then the user's overrides."""
+    known = algorithm_class(choice.name).defaults
+    params = {k: v for k, v in suite.algorithm_defaults.items() if k in known}
+    params.update(choice.params)
+    return params
+
+
 def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice, data: _TestData,
              config: RunConfig, trace_path: Path | None = None) -> dict:
     """Simulate and score one (algorithm, test) pair; never raises for a failed run."""
@@ -94,7 +102,8 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
     result = None
     info: dict = {}
     try:
-        algorithm = make_algorithm(choice.name, **choice.params)
+        algorithm = make_algorithm(choice.name, **effective_params(suite, choice))
+        row["params"] = json.dumps(algorithm.params, sort_keys=True)
         alg_seed = int(derive_rng(config.seed, "algorithm", choice.label, test.test_id).integers(2**31))
         try:
             result = simulate(plant, algorithm, data.y_ext, seed=alg_seed, compiled=config.compiled,
@@ -160,11 +169,12 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
     choices = [a if isinstance(a, AlgorithmChoice) else AlgorithmChoice(a)
                for a in (algorithms or algorithm_names())]
     for choice in choices:  # unknown names and parameters fail before any work
-        make_algorithm(choice.name, **choice.params)
+        make_algorithm(choice.name, **effective_params(suite, choice))
     folder = Path(out) / suite.name
     spec = {
         "suite": suite.name, "suite_definition": suite.to_data(), "plant": plant.describe(),
-        "algorithms": [{"name": c.name, "params": c.params, "label": c.label} for c in choices],
+        "algorithms": [{"name": c.name, "label": c.label, "overrides": c.params,
+                        "params": make_algorithm(c.name, **effective_params(suite, c)).params} for c in choices],
         "seed": config.seed, "compiled": config.compiled, "residual_bound": config.residual_bound,
         "arb_bench_version": __version__, "python": platform.python_version(),
         "numpy": np.__version__,

@@ -163,6 +163,7 @@ class Suite:
     tests: tuple[TestSpec, ...]
     source: dict = field(repr=False, compare=True)
     specification: dict = field(default_factory=dict)
+    algorithm_defaults: dict = field(default_factory=dict)
 
     @classmethod
     def from_data(cls, data: dict, origin: str = "<data>") -> "Suite":
@@ -192,7 +193,12 @@ class Suite:
 
 
 def _parse(root: Table) -> Suite:
-    root.check_keys({"suite", "specification", "simple_step", "step_changes", "chirp"})
+    root.check_keys({"suite", "specification", "algorithm_defaults", "simple_step", "step_changes", "chirp"})
+    ad = root.table("algorithm_defaults")
+    for key, value in ad.data.items():
+        if not isinstance(value, (int, float, str, bool)):
+            raise ad.error(key, f"expected a number, string or boolean, got {value!r}")
+    algorithm_defaults = dict(ad.data)
     sp = root.table("specification")
     sp.check_keys({"transient_s", "ga_db", "da_db", "ma_db"})
     specification = {k: sp.get(k, float, positive=True) for k in sp.data}
@@ -278,7 +284,8 @@ def _parse(root: Table) -> Suite:
 
     if not tests:
         raise root.error("simple_step", "at least one of simple_step, step_changes, chirp")
-    return Suite(name, s.get("description", str, ""), tuple(tests), root.data, specification)
+    return Suite(name, s.get("description", str, ""), tuple(tests), root.data, specification,
+                 algorithm_defaults)
 
 
 def suite_names() -> list[str]:

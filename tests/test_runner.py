@@ -1,0 +1,97 @@
+"""Runner: open/closed loop pairing, rows, error rows, resume, reproducibility."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from benchmark.algorithms.base import Algorithm
+from benchmark.registry import _ALGORITHMS, load_plant, register_algorithm
+from benchmark.results import load_trace
+from benchmark.runner import AlgorithmChoice, RunConfig, run_suite
+
+from helpers import short_suite
+
+
+class _Gain(Algorithm):
+    """Plain-Python test algorithm: a(k) = -g * y(k) (static feedback)."""
+
+    name = "test-gain"
+    summary = "static output feedback (tests only)"
+    defaults = {"g": 0.5, "explode_at": -1, "nan_at": -1}
+
+    def reset(self, context):
+        self.k = 0
+
+    def step(self, y, u_prev):
+        self.k += 1
+        if self.k == self.params["explode_at"]:
+            raise RuntimeError("boom")
+        if self.k == self.params["nan_at"]:
+            return float("nan")
+        return -self.params["g"] * y
+
+
+@pytest.fixture
+def gain_algorithm():
+    register_algorithm(_Gain)
+    yield "test-gain"
+    _ALGORITHMS.pop("test-gain", None)
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return load_plant(data_dir_=None) if False else load_plant()
+
+
+def test_baseline_rows(tmp_path, plant):
+    frame = run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path, progress=None)
+    assert list(frame["test_id"]) == ["step-70", "change-A", "chirp-50to60"]
+    assert (frame["error"] == "").all()
+    np.testing.assert_allclose(frame["ga_db"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(frame["da_min_db"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(frame["ma_db"], 0.0, atol=1e-12)
+    assert (frame["ga_noise_only_db"] > 20).all()
+    for col in ("plant_model", "noise_source", "seed", "params", "us_per_sample", "wall_s", "e2_step1",
+                "max_abs_step3", "ms_up", "ms_down", "t_ratio", "bsi_pct"):
+        assert col in frame.columns, col
+    on_disk = pd.read_csv(tmp_path / "short" / "summary.csv")
+    assert len(on_disk) == 3 and (tmp_path / "short" / "summary.md").read_text().count("| baseline |") >= 2
+    spec = json.loads((tmp_path / "short" / "spec.json").read_text())
+    assert spec["seed"] == 0 and spec["plant"]["plant_model"] == plant.model_source
+    trace = load_trace(tmp_path / "short" / "traces" / "baseline" / "step-70.npz")
+    assert trace["y"].shape == (7200,) and float(trace["fs"]) == 800.0
+
+
+def test_error_rows_do_not_sink_the_sweep(tmp_path, plant, gain_algorithm):
+    choices = [AlgorithmChoice("test-gain", {"explode_at": 100}), AlgorithmChoice("test-gain", {"nan_at": 2000}),
+               AlgorithmChoice("baseline")]
+    frame = run_suite(short_suite(), choices, plant=plant, out=tmp_path, progress=None)
+    assert len(frame) == 9
+    boom = frame[frame["algorithm_label"] == "test-gain[explode_at=100]"]
+    assert boom["error"].str.contains("RuntimeError: boom").all()
+    big = frame[frame["algorithm_label"] == "test-gain[nan_at=2000]"]
+    assert big["error"].str.contains("diverged").all(), big["error"].tolist()
+    assert (frame[frame["algorithm"] == "baseline"]["error"] == "").all()
+    # the partial trace of a diverged run is kept
+    tr = load_trace(tmp_path / "short" / "traces" / "test-gain_nan_at=2000" / "step-70.npz")
+    assert int(tr["diverged_at"]) == 1999 and np.isfinite(tr["y"][:1999]).all()
+
+
+def test_static_gain_is_scored(tmp_path, plant, gain_algorithm):
+    frame = run_suite(short_suite(), [AlgorithmChoice("test-gain", {"g": 0.5})], plant=plant,
+                      out=tmp_path, progress=None, config=RunConfig(compiled=False))
+    assert (frame["error"] == "").all()
+    assert np.all(np.abs(frame["ga_db"]) > 0.01)  # a real change from the open loop
+
+
+def test_resume_reuses_rows_and_same_seed_same_numbers(tmp_path, plant):
+    a = run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path, progress=None)
+    lines = []
+    b = run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path, progress=lines.append)
+    assert lines == []  # everything reused
+    pd.testing.assert_frame_equal(a.drop(columns=["wall_s", "us_per_sample"]),
+                                  b.drop(columns=["wall_s", "us_per_sample"]))
+    c = run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path, progress=lines.append,
+                  config=RunConfig(seed=3))
+    assert len(lines) == 3 and (c["seed"] == 3).all()  # a new seed recomputes
