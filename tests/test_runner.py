@@ -41,7 +41,7 @@ def gain_algorithm():
 
 @pytest.fixture(scope="module")
 def plant():
-    return load_plant(data_dir_=None) if False else load_plant()
+    return load_plant()
 
 
 def test_baseline_rows(tmp_path, plant):

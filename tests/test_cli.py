@@ -1,0 +1,51 @@
+"""The command line: one-line errors with status 2, run, list and check."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def cli(*args, env=None):
+    full_env = dict(os.environ, **(env or {}))
+    full_env.pop("ARB_GIPSA_DIR", None) if env is None else None
+    return subprocess.run([sys.executable, "-m", "benchmark", *args], cwd=REPO, capture_output=True,
+                          text=True, env=full_env, timeout=300)
+
+
+def test_list():
+    r = cli("list")
+    assert r.returncode == 0
+    assert "baseline" in r.stdout and "gipsa-active-suspension" in r.stdout and "level3" in r.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "level9"], "error: unknown suite 'level9'; known: level1, level2, level3"),
+    (["run", "level1", "--algorithm", "nope"], "error: unknown algorithm 'nope'; known: baseline"),
+    (["run", "level1", "--plant", "hdd"], "error: unknown plant 'hdd'; known: gipsa-active-suspension"),
+    (["run", "level1", "--param", "alpha=0.9", "--algorithm", "baseline"], "error: --param"),
+    (["run", "level1", "--plant-data", "/nonexistent"], "error: /nonexistent: field '(folder)'"),
+    (["check", "level1", "--results", "/nonexistent"], "error: /nonexistent/level1/summary.csv"),
+])
+def test_bad_input_is_one_line(args, message):
+    r = cli(*args)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.startswith(message), r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+def test_run_and_check(tmp_path):
+    r = cli("run", "level1", "--algorithm", "baseline", "--out", str(tmp_path), "--no-traces")
+    assert r.returncode == 0, r.stderr
+    assert "step-95" in r.stdout and "summary.csv" in r.stdout and "model: own" in r.stdout
+    ok = cli("check", "level1", "--results", str(tmp_path))
+    assert ok.returncode == 0 and "level1: ok" in ok.stdout, ok.stdout
+    strict = tmp_path / "strict.toml"
+    strict.write_text('[[rule]]\nsuite = "level1"\nalgorithm = "baseline"\nkind = "simple_step"\n'
+                      'metric = "ga_db"\nmin = 1.0\n')
+    bad = cli("check", "level1", "--results", str(tmp_path), "--thresholds", str(strict))
+    assert bad.returncode == 1
+    assert bad.stdout.count("VIOLATION") == 10 and "step-95 ga_db = 0" in bad.stdout
