@@ -122,9 +122,9 @@ class Table:
             raise self.error(key, f"expected {length} numbers, got {len(out)}")
         return out
 
-    def table(self, key: str, default: Any = ...) -> "Table":
-        """Read a sub-table."""
-        value = self.get(key, dict, {} if default is not ... else ...)
+    def table(self, key: str, required: bool = False) -> "Table":
+        """Read a sub-table (an empty one when missing, unless ``required``)."""
+        value = self.get(key, dict, ... if required else {})
         return Table(value, self.source, self.field(key))
 
     def tables(self, key: str) -> list["Table"]:

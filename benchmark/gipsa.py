@@ -26,11 +26,11 @@ __all__ = ["build_gipsa", "load_mat_vector", "roots_from_characteristics", "own_
 def load_mat_vector(path: Path, variable: str, *, length: int | None = None) -> np.ndarray:
     """Read one finite numeric vector from a MATLAB file, with one-line errors."""
     if not path.is_file():
-        raise ConfigError(path, variable, "file not found")
+        raise ConfigError(path, "(file)", "file not found")
     try:
         data = scipy.io.loadmat(str(path))
     except Exception as exc:  # scipy raises several types for corrupt files
-        raise ConfigError(path, variable, f"a readable MATLAB file ({type(exc).__name__}: {exc})") from None
+        raise ConfigError(path, "(file)", f"a readable MATLAB file ({type(exc).__name__}: {exc})") from None
     if variable not in data:
         found = sorted(k for k in data if not k.startswith("__"))
         raise ConfigError(path, variable, f"variable missing (found: {', '.join(found) or 'none'})")
@@ -49,6 +49,23 @@ def _check_ts(path: Path, fs: float) -> None:
     ts = load_mat_vector(path, "Ts", length=1)[0]
     if abs(ts * fs - 1.0) > 1e-9:
         raise ConfigError(path, "Ts", f"sampling time {1.0 / fs} s (fs = {fs} Hz), found {ts}")
+
+
+def _official_path(path: Path, num: str, den: str, fs: float, name: str,
+                   strictly_proper: bool = False) -> DiscreteTF:
+    """One official path, checked: a stable ``num/den`` (strictly proper when asked)."""
+    b, a = load_mat_vector(path, num), load_mat_vector(path, den)
+    if a[0] == 0:
+        raise ConfigError(path, den, "a leading coefficient different from 0")
+    try:
+        tf = DiscreteTF(b, a, fs, name)
+    except ModelError as exc:
+        raise ConfigError(path, f"{num}/{den}", str(exc)) from None
+    if not tf.is_stable:
+        raise ConfigError(path, den, f"a stable denominator, largest pole modulus {np.max(np.abs(tf.poles)):.6f}")
+    if strictly_proper and tf.delay < 1:
+        raise ConfigError(path, num, f"a strictly proper path ({num}[0] = 0)")
+    return tf
 
 
 def roots_from_characteristics(pairs, reals, fs: float) -> np.ndarray:
@@ -88,6 +105,9 @@ def own_path_model(table: Table, fs: float, name: str) -> DiscreteTF:
     poles = roots_from_characteristics(pairs("pole_pairs"), pairs("pole_reals"), fs)
     zeros = roots_from_characteristics(pairs("zero_pairs"), pairs("zero_reals"), fs)
     delay = table.get("delay", int, 1, nonnegative=True)
+    if np.any(np.abs(poles) >= 1.0):
+        worst = float(np.max(np.abs(poles)))
+        raise table.error("pole_pairs", f"stable poles (|z| < 1, i.e. zeta > 0), largest |z| = {worst:.6f}")
     sos = sos_from_zpk(zeros, poles, 1.0)
     f = np.array(table.numbers("fit_f_hz"))
     mag = np.array(table.numbers("fit_mag_db", length=f.size))
@@ -137,8 +157,8 @@ def build_gipsa(spec: Table, data_dir: str | os.PathLike | None = None) -> Plant
         noise_file = folder / official.get("noise", str)
         _check_ts(sec, fs)
         _check_ts(prim, fs)
-        g = DiscreteTF(load_mat_vector(sec, "B"), load_mat_vector(sec, "A"), fs, "secondary path G")
-        w = DiscreteTF(load_mat_vector(prim, "Bp"), load_mat_vector(prim, "Ap"), fs, "primary path W")
+        g = _official_path(sec, "B", "A", fs, "secondary path G", strictly_proper=True)
+        w = _official_path(prim, "Bp", "Ap", fs, "primary path W")
         noise = RecordedNoise(load_mat_vector(noise_file, "bruitbench"), "bruitbench")
         model_source, noise_source = f"official:{folder.resolve()}", "official:bruitbench"
     else:
@@ -148,10 +168,6 @@ def build_gipsa(spec: Table, data_dir: str | os.PathLike | None = None) -> Plant
         nt.check_keys({"std", "ma1"})
         noise = MovingAverageNoise(nt.get("std", float, positive=True), nt.get("ma1", float, 0.0), "generated")
         model_source, noise_source = "own", "generated:ma1-gaussian"
-    for label, tf in (("G", g), ("W", w)):
-        if not tf.is_stable:
-            raise ModelError(f"{model_source}: path {label} is unstable "
-                             f"(largest pole modulus {np.max(np.abs(tf.poles)):.6f})")
     return Plant(
         name=p.get("name", str), fs=fs, secondary=g, primary=w, nominal=g, controller=controller,
         noise=noise, input_limit=p.get("input_limit", float, np.inf, positive=True),

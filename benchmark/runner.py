@@ -171,6 +171,8 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
     for choice in choices:  # unknown names and parameters fail before any work
         make_algorithm(choice.name, **effective_params(suite, choice))
     folder = Path(out) / suite.name
+    for stale in folder.rglob(".*.tmp") if folder.is_dir() else ():
+        stale.unlink(missing_ok=True)  # left by a writer killed before its rename
     spec = {
         "suite": suite.name, "suite_definition": suite.to_data(), "plant": plant.describe(),
         "algorithms": [{"name": c.name, "label": c.label, "overrides": c.params,

@@ -217,6 +217,11 @@ def _parse(root: Table) -> Suite:
             if seg.t_end <= seg.t_start:
                 raise where.error("t_on", "positive segment durations")
             t_prev = seg.t_end
+        t_on, t_off = segments[0].t_start, segments[-1].t_end
+        if t_off - t_on < 3.0 - 1e-12 or t_off < 4.0 - 1e-12:
+            raise where.error("t_on", "a disturbance on for at least 3 s and ending at 4 s or later "
+                                      f"(GA uses its last 3 s, the PSD the window 4 to 1 s before it ends); "
+                                      f"it is on over [{t_on:g}, {t_off:g}) s")
         if segments[-1].t_end > duration + 1e-12:
             raise where.error("t_on", f"the disturbance to end by suite.duration = {duration:g} s, "
                                       f"it ends at {segments[-1].t_end:g} s")

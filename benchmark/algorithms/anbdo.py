@@ -1,0 +1,364 @@
+"""Adaptive narrow-band disturbance observer (ANBDO) of Chen & Tomizuka.
+
+Selective model inversion with an internal-model Q filter (Chen & Tomizuka, EJC 2013,
+sections II, IV-VI; IJACSP 2015, eqs. 14-37)::
+
+    r(k) = M(q^-1) y(k) - q^-m u(k)          M = P_m^{-1}, nominal inverse designed from
+                                             LoopContext.nominal (benchmark.inverse)
+    c(k) = Q(theta_hat, q^-1) [g(k) r(k)]     g: detection gate (0 before a disturbance)
+    a(k) = -c(k)                             u = -C y - c
+
+The disturbance polynomial ``A = prod(1 - 2 cos w_i z^-1 + z^-2)`` is identified from
+``w = BP (1/(1 + G_n C)) (y - G_n u)`` by RLS (eqs. 24-26), the output-error PAA with a
+fixed compensator (eqs. 27-29) or both (two-stage, automatic switching, automatic
+restart on a jump of the prediction error). Three Q designs are registered:
+
+* ``anbdo-multiq``: ``Q = Q1^m Q0^q0_blocks`` (the benchmark entry, one Q0 block);
+* ``anbdo-directq``: ``Q = B_Q / A(alpha z^-1)`` from the Diophantine equation;
+* ``anbdo-fir``: the FIR internal-model Q (no damping, amplifies noise: waterbed).
+
+The per-sample recursion is one numba function,
+:func:`benchmark.algorithms._anbdo_kernels.anbdo_step`.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import signal
+
+from ..errors import ConfigError
+from ..lti import DiscreteTF, sos_from_tf, sos_from_zpk
+from ..registry import register_algorithm
+from . import _anbdo_kernels as K
+from .base import KernelAlgorithm, LoopContext
+
+__all__ = ["ANBDOBase", "ANBDOMultiQ", "ANBDODirectQ", "ANBDOFir", "nominal_inverse",
+           "frequency_bias_table", "format_bias_table"]
+
+
+# ----------------------------------------------------------------------------------------------
+# nominal inverse, cached per (model, options)
+def _key(arr) -> tuple:
+    return tuple(float(v) for v in np.asarray(arr, dtype=float).ravel())
+
+
+@functools.lru_cache(maxsize=64)
+def _inverse_cached(b: tuple, a: tuple, fs: float, m: int, method: str, inverse_file: str,
+                    dc_leak: float) -> tuple[np.ndarray, int, str]:
+    b_arr, a_arr = np.array(b), np.array(a)
+    if inverse_file:
+        return _inverse_from_file(inverse_file, fs, dc_leak)
+    if method == "hinf":
+        try:
+            from .. import inverse as inv_mod  # colleagues' H-infinity design
+        except ImportError:
+            inv_mod = None
+        if inv_mod is not None and hasattr(inv_mod, "design_nominal_inverse"):
+            design = inv_mod.design_nominal_inverse(b_arr, a_arr, fs, m=m)
+            sos = np.ascontiguousarray(np.atleast_2d(np.asarray(design.sos, dtype=float)))
+            delay = int(getattr(design, "delay", 0) or 0)
+            return sos, delay, "hinf"
+        method = "ls"   # fall back to the least-squares inverse until benchmark.inverse exists
+    if method == "ls":
+        sos, delay = K.ls_inverse_sos(b_arr, a_arr, fs, m)
+        return sos, delay, "ls"
+    raise ConfigError("algorithm anbdo", "inverse", f"'hinf' or 'ls', got {method!r}")
+
+
+def _inverse_from_file(path: str, fs: float, dc_leak: float) -> tuple[np.ndarray, int, str]:
+    """A published inverse (numINVP/denINVP); its poles at z ~ 1 are moved to 1 - dc_leak."""
+    from ..gipsa import load_mat_vector
+
+    p = Path(path)
+    num = load_mat_vector(p, "numINVP")
+    den = load_mat_vector(p, "denINVP")
+    nz = np.flatnonzero(num)
+    delay = int(nz[0])
+    num_t = np.trim_zeros(num[delay:], "b")
+    zeros = np.roots(num_t) if num_t.size > 1 else np.zeros(0)
+    poles = np.roots(np.trim_zeros(den, "b")) if den.size > 1 else np.zeros(0)
+    near_one = np.abs(poles - 1.0) < 1e-3
+    poles = np.where(near_one, 1.0 - dc_leak, poles)
+    poles = np.where(np.abs(poles) >= 1.0, poles / np.abs(poles) * (1.0 - dc_leak), poles)
+    sos = sos_from_zpk(zeros, poles, num_t[0] / den[0])
+    return np.ascontiguousarray(sos), delay, f"file:{p.name}"
+
+
+def nominal_inverse(nominal: DiscreteTF, m: int, method: str = "hinf", inverse_file: str = "",
+                    dc_leak: float = 0.01) -> tuple[np.ndarray, int, str]:
+    """Sections, delay and origin label of the nominal inverse ``M`` of ``nominal``."""
+    return _inverse_cached(_key(nominal.b), _key(nominal.a), float(nominal.fs), int(m), method,
+                           str(inverse_file), float(dc_leak))
+
+
+@functools.lru_cache(maxsize=64)
+def _sensitivity_sos(gb: tuple, ga: tuple, cb: tuple, ca: tuple) -> np.ndarray:
+    """Sections of the nominal ``1/(1 + G C) = A S / (A S + B R)``."""
+    a, b, r, s = map(np.array, (ga, gb, cb, ca))
+    num = np.convolve(a, s)
+    den = np.polyadd(np.convolve(a, s)[::-1], np.convolve(b, r)[::-1])[::-1]
+    delay, sos = sos_from_tf(num, den)
+    return np.ascontiguousarray(K.with_delay(sos, delay))
+
+
+@functools.lru_cache(maxsize=64)
+def _prefilter_sos(lo: float, hi: float, order: int, fs: float) -> np.ndarray:
+    if order <= 0 or lo <= 0 or hi <= 0:
+        return np.zeros((0, 6))
+    return np.ascontiguousarray(signal.butter(order, [lo, hi], btype="bandpass", fs=fs, output="sos"))
+
+
+def _default_init_hz(n: int, lo: float = 50.0, hi: float = 95.0) -> tuple[float, ...]:
+    step = (hi - lo) / n
+    return tuple(lo + step * (i + 0.5) for i in range(n))
+
+
+# ----------------------------------------------------------------------------------------------
+class ANBDOBase(KernelAlgorithm):
+    """Adaptive NBDO; subclasses fix the Q design (``design``) and its defaults."""
+
+    design = "multi"
+    defaults: dict[str, Any] = {
+        "n": 1,                    # number of tones
+        "m": 2,                    # delay compensated by Q (plant delay of the inverse)
+        "alpha": 0.9,              # Q-filter damping
+        "q0_blocks": 1,            # Q0 blocks (multi-Q)
+        "q_gain": 1.0,             # static gain ahead of Q
+        "q_update": 1,             # recompute Q every q_update samples
+        "paa": "two-stage",        # 'rls', 'oe', 'two-stage'
+        "adapt": True,             # False: Q fixed at init_hz
+        "init_hz": (),             # initial tones (default spread over 50-95 Hz)
+        "band_lo_hz": 40.0,        # projection band of the estimates
+        "band_hi_hz": 110.0,
+        "lambda0": 0.93,           # rule (i): start value after detection
+        "lambda_low": 0.92,        # rule (ii): value after a restart
+        "lambda_bar": 0.9995,      # steady-state value (rule iii: < 1)
+        "lambda_rate": 0.99,
+        "alpha_paa_start": 0.8,    # OE-PAA alpha rises from start to end
+        "alpha_paa_end": 0.99,
+        "alpha_paa_rate": 0.995,
+        "f0_rls": 1.0,             # initial gains, in units of 1 / E[w^2]
+        "f0_oe": 0.1,
+        "f_max": 100.0,
+        "prefilter_lo_hz": 50.0,   # band-pass on the adaptation signal (order 0: off)
+        "prefilter_hi_hz": 95.0,
+        "prefilter_order": 3,
+        "detect": True,            # False: on from the end of warm-up
+        "thr_on_db": 10.0,         # detection: fast energy above the noise floor
+        "thr_off_db": 5.0,         # removal
+        "tau_fast_s": 0.05,
+        "tau_floor_s": 1.0,
+        "tau_err_s": 0.02,
+        "warm_s": 0.25,
+        "off_hold_s": 0.1,
+        "gate_delay_s": 0.02,      # gate opens this long after detection ...
+        "gate_ramp_s": 0.05,       # ... over this ramp
+        "rls_min_s": 0.1,          # two-stage switching
+        "rls_max_s": 0.5,
+        "switch_thr": 0.05,
+        "restart_thr": 0.3,
+        "holdoff_s": 0.2,
+        "inverse": "hinf",         # 'hinf' (benchmark.inverse) or 'ls'
+        "inverse_file": "",        # optional .mat with numINVP/denINVP
+        "inverse_dc_leak": 0.01,   # poles of a file inverse at z ~ 1 moved to 1 - leak
+    }
+
+    def validate(self) -> None:
+        p = self.params
+        where = f"algorithm {self.name}"
+        if p["n"] not in (1, 2, 3):
+            raise ConfigError(where, "n", f"1, 2 or 3 tones, got {p['n']}")
+        if p["m"] < 1:
+            raise ConfigError(where, "m", f"m >= 1, got {p['m']}")
+        if not 0.0 < p["alpha"] < 1.0:
+            raise ConfigError(where, "alpha", f"0 < alpha < 1, got {p['alpha']}")
+        if p["paa"] not in K.PAAS:
+            raise ConfigError(where, "paa", f"one of {', '.join(K.PAAS)}, got {p['paa']!r}")
+        if p["q0_blocks"] < 0 or (self.design != "multi" and p["q0_blocks"] != 0):
+            raise ConfigError(where, "q0_blocks", "q0_blocks >= 0 (multi-Q only)")
+        if p["init_hz"] and len(p["init_hz"]) != p["n"]:
+            raise ConfigError(where, "init_hz", f"{p['n']} frequencies, got {len(p['init_hz'])}")
+        if not 0 < p["band_lo_hz"] < p["band_hi_hz"]:
+            raise ConfigError(where, "band_lo_hz", "0 < band_lo_hz < band_hi_hz")
+        for key in ("lambda0", "lambda_low", "lambda_bar", "lambda_rate", "alpha_paa_start",
+                    "alpha_paa_end", "alpha_paa_rate"):
+            if not 0.0 < p[key] <= 1.0:
+                raise ConfigError(where, key, f"in (0, 1], got {p[key]}")
+        if p["q_update"] < 1:
+            raise ConfigError(where, "q_update", f">= 1, got {p['q_update']}")
+
+    # ------------------------------------------------------------------------------------------
+    def build(self, context: LoopContext):
+        p = self.params
+        fs = float(context.fs)
+        n, m = int(p["n"]), int(p["m"])
+        nom = context.nominal
+        m_sos, m_delay, self.inverse_origin = nominal_inverse(nom, m, p["inverse"], p["inverse_file"],
+                                                              p["inverse_dc_leak"])
+        m_sos = K.with_delay(m_sos, m_delay)
+        g_sos = K.with_delay(nom.sos, nom.delay - 1)        # u(k-1) is the input
+        dm_sos = K.delay_rows(m - 1)                         # u(k-1) -> u(k-m)
+        ctrl = context.controller
+        s0_sos = (np.zeros((0, 6)) if ctrl.is_zero else
+                  _sensitivity_sos(_key(nom.b), _key(nom.a), _key(ctrl.b), _key(ctrl.a)))
+        bp_sos = _prefilter_sos(float(p["prefilter_lo_hz"]), float(p["prefilter_hi_hz"]),
+                                int(p["prefilter_order"]), fs)
+        init = p["init_hz"] or _default_init_hz(n)
+        x0 = np.sort(2.0 * np.cos(2.0 * np.pi * np.asarray(init, float) / fs))[::-1].copy()
+        theta0 = np.zeros(n)
+        K._theta_from_x(x0, n, theta0, np.zeros(2 * (2 * n + 1)))
+        design = K.DESIGNS[self.design]
+        nq0 = int(p["q0_blocks"]) if self.design == "multi" else 0
+        nblk = m + nq0 if self.design == "multi" else 1
+
+        def samples(key):
+            return max(1, int(round(p[key] * fs)))
+
+        P = np.zeros(K.NP_FLOAT)
+        P[K.P_ALPHA_Q] = p["alpha"]
+        P[K.P_QGAIN] = p["q_gain"]
+        P[K.P_X_LO] = 2.0 * math.cos(2.0 * math.pi * p["band_hi_hz"] / fs)
+        P[K.P_X_HI] = 2.0 * math.cos(2.0 * math.pi * p["band_lo_hz"] / fs)
+        P[K.P_LAMBDA0] = p["lambda0"]
+        P[K.P_LAMBDA_LOW] = p["lambda_low"]
+        P[K.P_LAMBDA_BAR] = p["lambda_bar"]
+        P[K.P_LAMBDA_RATE] = p["lambda_rate"]
+        P[K.P_ALPHA_PAA0] = p["alpha_paa_start"]
+        P[K.P_ALPHA_PAA1] = p["alpha_paa_end"]
+        P[K.P_ALPHA_RATE] = p["alpha_paa_rate"]
+        P[K.P_F0_RLS] = p["f0_rls"]
+        P[K.P_F0_OE] = p["f0_oe"]
+        P[K.P_F_MAX] = p["f_max"]
+        P[K.P_C_FAST] = 1.0 - math.exp(-1.0 / (p["tau_fast_s"] * fs))
+        P[K.P_C_FLOOR] = 1.0 - math.exp(-1.0 / (p["tau_floor_s"] * fs))
+        P[K.P_C_ERR] = 1.0 - math.exp(-1.0 / (p["tau_err_s"] * fs))
+        P[K.P_THR_ON] = 10.0 ** (p["thr_on_db"] / 10.0)
+        P[K.P_THR_OFF] = 10.0 ** (p["thr_off_db"] / 10.0)
+        P[K.P_SWITCH_THR] = p["switch_thr"]
+        P[K.P_RESTART_THR] = p["restart_thr"]
+        P[K.P_GATE_STEP] = 1.0 / samples("gate_ramp_s")
+        P[K.P_FS] = fs
+        PI = np.zeros(K.NP_INT, np.int64)
+        PI[K.PI_N] = n
+        PI[K.PI_M] = m
+        PI[K.PI_DESIGN] = design
+        PI[K.PI_NBLK] = nblk
+        PI[K.PI_Q0] = nq0
+        PI[K.PI_PAA] = K.PAAS[p["paa"]]
+        PI[K.PI_ADAPT] = int(bool(p["adapt"]))
+        PI[K.PI_WARM] = samples("warm_s")
+        PI[K.PI_OFF_HOLD] = samples("off_hold_s")
+        PI[K.PI_GATE_DELAY] = int(round(p["gate_delay_s"] * fs))
+        PI[K.PI_RLS_MIN] = samples("rls_min_s")
+        PI[K.PI_RLS_MAX] = samples("rls_max_s")
+        PI[K.PI_HOLDOFF] = samples("holdoff_s")
+        PI[K.PI_Q_UPDATE] = int(p["q_update"])
+        PI[K.PI_DETECT] = int(bool(p["detect"]))
+        PI[K.PI_NLOG] = int(context.n_samples)
+        state = K.make_state(P=P, PI=PI, g_sos=g_sos, m_sos=m_sos, dm_sos=dm_sos, s0_sos=s0_sos,
+                             bp_sos=bp_sos, theta0=theta0, n_log=int(context.n_samples))
+        return K.anbdo_step, state
+
+    # ------------------------------------------------------------------------------------------
+    def _field(self, name: str) -> np.ndarray:
+        return self._state[K.STATE_FIELDS.index(name)]
+
+    def info(self) -> dict[str, np.ndarray]:
+        k = int(self._field("SI")[K.SI_K])
+        k = min(k, self._field("log_f").shape[0])
+        si = self._field("SI")
+        freq = self._field("log_f")[:k].copy()
+        return {
+            "freq_hz": freq,
+            "theta": self._field("log_th")[:k].copy(),
+            "stage": self._field("log_stage")[:k].copy(),     # 0 idle, 1 RLS, 2 OE
+            "lambda": self._field("log_lam")[:k].copy(),
+            "detected": self._field("log_det")[:k].copy(),
+            "gate": self._field("log_gate")[:k].copy(),
+            "final_freq_hz": freq[-1].copy() if k else np.full(int(self.params["n"]), np.nan),
+            "final_theta": self._field("theta").copy(),
+            "n_detections": float(si[K.SI_N_DETECT]),
+            "n_switches": float(si[K.SI_N_SWITCH]),
+            "n_restarts": float(si[K.SI_N_RESTART]),
+            "n_projections": float(si[K.SI_N_PROJ]),
+            "max_abs_a": float(self._field("S")[K.S_UMAX]),
+        }
+
+
+@register_algorithm
+class ANBDOMultiQ(ANBDOBase):
+    """ANBDO with the multi-Q filter ``Q1^m Q0`` (Chen & Tomizuka's benchmark entry)."""
+
+    name = "anbdo-multiq"
+    summary = "adaptive narrow-band DOB, multi-Q (Q1^m Q0), two-stage RLS/OE PAA"
+    design = "multi"
+    defaults = dict(ANBDOBase.defaults)
+
+
+@register_algorithm
+class ANBDODirectQ(ANBDOBase):
+    """ANBDO with the direct-Q (Diophantine) filter."""
+
+    name = "anbdo-directq"
+    summary = "adaptive narrow-band DOB, direct-Q design, two-stage RLS/OE PAA"
+    design = "direct"
+    defaults = dict(ANBDOBase.defaults, q0_blocks=0, alpha=0.95)
+
+
+@register_algorithm
+class ANBDOFir(ANBDOBase):
+    """ANBDO with the FIR internal-model Q (no damping: shows the waterbed)."""
+
+    name = "anbdo-fir"
+    summary = "adaptive narrow-band DOB, FIR Q (amplifies noise), two-stage RLS/OE PAA"
+    design = "fir"
+    defaults = dict(ANBDOBase.defaults, q0_blocks=0)
+
+
+# ----------------------------------------------------------------------------------------------
+def frequency_bias_table(plant_data: str | None = None, paas=("rls", "two-stage"),
+                         algorithm: str = "anbdo-multiq", tests=None, **params) -> list[dict]:
+    """Estimated vs true frequency at the end of each level-1 simple-step test.
+
+    Runs the closed loop of ``algorithm`` for every PAA in ``paas`` and returns rows
+    ``{test_id, true_hz, <paa>_hz, <paa>_err_hz ...}``; the estimate is the mean over
+    the last 0.5 s before the tone is switched off.
+    """
+    from ..registry import load_plant, make_algorithm
+    from ..scenarios import disturbance, load_suite
+    from ..simulate import external_output, simulate
+
+    plant = load_plant("gipsa-active-suspension", plant_data)
+    suite = load_suite("level1")
+    rows = []
+    for test in suite.tests:
+        if test.kind != "simple_step" or (tests and test.test_id not in tests):
+            continue
+        p, _ = disturbance(test, plant.fs)
+        y_ext = external_output(plant, p, plant.noise.sample(p.size, 0, test.test_id))
+        row = {"test_id": test.test_id, "true_hz": float(test.final_tones_hz[0])}
+        i1 = int(round(test.t_off * plant.fs))
+        i0 = i1 - int(round(0.5 * plant.fs))
+        for paa in paas:
+            alg = make_algorithm(algorithm, paa=paa, **params)
+            simulate(plant, alg, y_ext)
+            est = float(np.mean(alg.info()["freq_hz"][i0:i1, 0]))
+            row[f"{paa}_hz"] = est
+            row[f"{paa}_err_hz"] = est - row["true_hz"]
+        rows.append(row)
+    return rows
+
+
+def format_bias_table(rows: list[dict]) -> str:
+    """Markdown table of :func:`frequency_bias_table` rows."""
+    if not rows:
+        return ""
+    keys = list(rows[0])
+    out = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows:
+        out.append("| " + " | ".join(f"{r[k]:.3f}" if isinstance(r[k], float) else str(r[k]) for k in keys) + " |")
+    return "\n".join(out)

@@ -1,0 +1,535 @@
+"""Published results of Chen & Tomizuka (2013) beside the measured ones.
+
+The simulation and experiment rows of Tables I-VII of X. Chen and M. Tomizuka,
+"Selective Model Inversion and Adaptive Disturbance Observer for Time-varying
+Vibration Rejection on an Active-Suspension Benchmark", European Journal of Control
+19(4):300-312, 2013, are transcribed as plain data in
+``scenarios/published/chen_tomizuka_2013.toml`` (numbers exactly as printed, evident
+misprints kept and annotated with a ``note``).
+
+:func:`published_comparison` puts every published *simulation* number of one suite
+beside the number measured by this harness (one row of the summary frame per
+algorithm x test) and the difference ``measured - published``, in the published
+units:
+
+=========  =========================  =============================
+suite      step changes, simple steps  chirp
+=========  =========================  =============================
+level1     Table I, Table II           Table III, level-1 row
+level2     Table V, Table IV           Table III, level-2 row
+level3     Table VII, Table VI         Table III, level-3 row
+=========  =========================  =============================
+
+Published rows are matched to measured rows by frequencies: simple steps by their
+tones, step changes by sequence (``Seq. 1`` -> ``change-A``, ``Seq. 2`` ->
+``change-B``, ``Seq. 3`` -> ``change-C``) and transition label (``60→70`` matches
+``step<k>_hz == '60->70'``; ``[55,75]→[60,80]`` matches ``'55,75->60,80'``). A
+published row without a usable measured row (algorithm not run, test failed, metric
+missing) prints ``-`` and is listed under the table.
+"""
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+import pandas as pd
+
+from .config import REPO_ROOT
+from .errors import ConfigError, UnknownNameError
+from .results import atomic_write_text
+
+__all__ = ["DEFAULT_PATH", "SUITE_TABLES", "load_published", "published_comparison",
+           "write_published"]
+
+DEFAULT_PATH = REPO_ROOT / "scenarios" / "published" / "chen_tomizuka_2013.toml"
+
+#: suite -> (step-change table, simple-step table, level of the Table III row)
+SUITE_TABLES: dict[str, tuple[str, str, int]] = {
+    "level1": ("I", "II", 1),
+    "level2": ("V", "IV", 2),
+    "level3": ("VII", "VI", 3),
+}
+
+_TABLE_NAMES = ("I", "II", "III", "IV", "V", "VI", "VII")
+_SERIES = "ABCDEFGH"
+
+# Simple-step metrics: (published key, label, measured column, scale to published units)
+_STEP_METRICS = (
+    ("ga_db", "GA", "ga_db", 1.0),
+    ("da_db", "DA", "da_{i}_db", 1.0),
+    ("max_amp_db", "max. amp.", "ma_db", 1.0),
+    ("max_amp_hz", "@", "ma_hz", 1.0),
+    ("e2_1", "‖e‖² (1)", "e2_transient", 1e3),
+    ("e2_2", "‖e‖² (2)", "e2_residual", 1e3),
+    ("max_e", "max e", "max_abs_e", 1e3),
+    ("t_ratio", "T ratio", "t_ratio", 1.0),
+)
+_CHIRP_METRICS = (
+    ("max_e_up", "max e up", "max_abs_up", 1e3, "max_e"),
+    ("max_e_down", "max e down", "max_abs_down", 1e3, "max_e"),
+    ("ms_up", "E(e²) up", "ms_up", 1e6, "ms"),
+    ("ms_down", "E(e²) down", "ms_down", 1e6, "ms"),
+)
+
+
+# ---------------------------------------------------------------------------
+# loading
+
+def load_published(path: Path | str | None = None) -> dict:
+    """Read the transcribed published results.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        TOML file; default ``scenarios/published/chen_tomizuka_2013.toml`` of the
+        repository.
+
+    Returns
+    -------
+    dict
+        Plain data as parsed by :mod:`tomllib`: ``source`` (citation and
+        bibliographic fields) and ``tables`` keyed ``"I"`` ... ``"VII"``, each with
+        ``title``, ``suite``, ``kind``, ``units``, optional ``decimals`` and ``note``,
+        and the row lists ``simulation`` and ``experiment``.
+
+    Raises
+    ------
+    ConfigError
+        The file is missing, is not valid TOML, or lacks a table or row list.
+    """
+    path = Path(path) if path is not None else DEFAULT_PATH
+    try:
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(path, "(file)", "file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(path, "(syntax)", f"valid TOML ({exc})") from None
+    if not isinstance(data.get("source"), dict) or not isinstance(data["source"].get("citation"), str):
+        raise ConfigError(path, "source.citation", "a string")
+    tables = data.get("tables")
+    if not isinstance(tables, dict):
+        raise ConfigError(path, "tables", "a table of Tables I-VII")
+    for name in _TABLE_NAMES:
+        table = tables.get(name)
+        if not isinstance(table, dict):
+            raise ConfigError(path, f"tables.{name}", "a table")
+        for part in ("simulation", "experiment"):
+            rows = table.get(part)
+            if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+                raise ConfigError(path, f"tables.{name}.{part}", "an array of tables")
+    return data
+
+
+# ---------------------------------------------------------------------------
+# small helpers
+
+def _numbers(text: Any) -> tuple[float, ...]:
+    """All numbers of a label such as ``'50;70'``, ``'55,75'`` or ``50.0``."""
+    if text is None or (isinstance(text, float) and math.isnan(text)):
+        return ()
+    return tuple(float(x) for x in re.findall(r"\d+(?:\.\d+)?", str(text)))
+
+
+def _transition(label: Any) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+    """``'60->70'``, ``'60→70'`` or ``'[55,75]→[60,80]'`` as (from, to) frequency tuples."""
+    if not isinstance(label, str):
+        return None
+    parts = re.split(r"->|→|\\rightarrow", label)
+    if len(parts) != 2:
+        return None
+    a, b = _numbers(parts[0]), _numbers(parts[1])
+    return (a, b) if a and b else None
+
+
+def _group(freqs: tuple[float, ...]) -> str:
+    return ",".join(f"{f:g}" for f in freqs)
+
+
+def _measured_label(label: str) -> str:
+    """Published transition label in the measured frame's form (``'55,75->60,80'``)."""
+    t = _transition(label)
+    return f"{_group(t[0])}->{_group(t[1])}" if t else label
+
+
+def _value(row: Mapping | None, column: str, scale: float = 1.0) -> float | None:
+    """A finite number of a measured row in published units, else None."""
+    if row is None:
+        return None
+    v = row.get(column)
+    if isinstance(v, bool):
+        return None
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return None
+    return v * scale if math.isfinite(v) else None
+
+
+def _decimals(table: Mapping, key: str, value: Any) -> int:
+    """Printed precision of a published number (table ``decimals`` or the literal)."""
+    declared = table.get("decimals", {}).get(key)
+    if isinstance(declared, int):
+        return declared
+    if isinstance(value, int):
+        return 0
+    text = repr(float(value))
+    return len(text.split(".")[1]) if "." in text and "e" not in text else 2
+
+
+def _cells(published: Any, measured: float | None, dec: int) -> list[str]:
+    """``[published, measured, measured - published]`` formatted at ``dec`` decimals."""
+    if published is None:
+        return ["-", "-" if measured is None else f"{measured:.{dec}f}", "-"]
+    pub = f"{float(published):.{dec}f}"
+    if measured is None:
+        return [pub, "-", "-"]
+    diff = round(measured - float(published), dec)
+    if diff == 0:
+        diff = 0.0  # no "-0.00"
+    return [pub, f"{measured:.{dec}f}", f"{diff:+.{dec}f}"]
+
+
+def _table(header: list[str], lines: list[list[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(line) + " |" for line in lines]
+    return "\n".join(out)
+
+
+def _metric_header(label: str) -> list[str]:
+    return [f"{label} pub", f"{label} meas", f"{label} Δ"]
+
+
+def _units_line(table: Mapping, keys: list[tuple[str, str]]) -> str:
+    units = table.get("units", {})
+    parts = [f"{label}: {units[key]}" for key, label in keys if key in units and units[key] != "1"]
+    return "Published units — " + "; ".join(parts) + "." if parts else ""
+
+
+# ---------------------------------------------------------------------------
+# the measured rows of one algorithm
+
+class _Measured:
+    """Measured rows of one algorithm label in one suite, with lookups by frequency."""
+
+    def __init__(self, rows: list[dict]):
+        self.rows = rows
+
+    @staticmethod
+    def _error(row: Mapping) -> str:
+        err = row.get("error", "")
+        if err is None or (isinstance(err, float) and math.isnan(err)):
+            return ""
+        return str(err)
+
+    def _pick(self, candidates: list[dict], what: str) -> tuple[dict | None, str]:
+        if not candidates:
+            return None, f"no measured row for {what}"
+        for row in candidates:
+            if not self._error(row):
+                return row, ""
+        row = candidates[0]
+        return None, f"{row.get('test_id', what)} failed: {self._error(row)}"
+
+    def simple_step(self, tones: tuple[float, ...]) -> tuple[dict | None, str]:
+        want = tuple(sorted(tones))
+        found = [r for r in self.rows if self._kind(r) == "simple_step"
+                 and tuple(sorted(_numbers(r.get("tones_hz")) or _numbers(r.get("test_id")))) == want]
+        return self._pick(found, f"simple step {_group(tones)} Hz")
+
+    def by_test(self, test_id: str) -> tuple[dict | None, str]:
+        return self._pick([r for r in self.rows if str(r.get("test_id", "")) == test_id], f"test {test_id}")
+
+    def chirp(self) -> tuple[dict | None, str]:
+        return self._pick([r for r in self.rows if self._kind(r) == "chirp"], "a chirp test")
+
+    @staticmethod
+    def _kind(row: Mapping) -> str:
+        kind = row.get("test_kind")
+        if isinstance(kind, str) and kind:
+            return kind
+        tid = str(row.get("test_id", ""))
+        return ("chirp" if tid.startswith("chirp-") else "step_change" if tid.startswith("change-")
+                else "simple_step" if tid.startswith("step-") else "")
+
+
+def _step_index(row: Mapping, label: str, used: set[int]) -> int | None:
+    """Index k of the step of a step-change row whose ``step<k>_hz`` matches ``label``."""
+    want = _transition(label)
+    k = 1
+    while f"step{k}_hz" in row:
+        if k not in used and want is not None and _transition(row.get(f"step{k}_hz")) == want:
+            return k
+        k += 1
+    return None
+
+
+def _select(frame: pd.DataFrame | None, suite: str, algorithm: str) -> tuple[list[tuple[str, _Measured]], list[str]]:
+    """Measured rows of ``algorithm`` (name or label) in ``suite``, grouped by label."""
+    if frame is None or not isinstance(frame, pd.DataFrame) or frame.empty:
+        return [], []
+    sub = frame
+    if "suite" in sub.columns:
+        sub = sub[sub["suite"].astype(str) == suite]
+    known = sorted({str(a) for a in sub["algorithm"].dropna()}) if "algorithm" in sub.columns else []
+    mask = pd.Series(False, index=sub.index)
+    for col in ("algorithm", "algorithm_label"):
+        if col in sub.columns:
+            mask |= sub[col].astype(str) == algorithm
+    sub = sub[mask]
+    rows = sub.to_dict("records")
+    groups: dict[str, list[dict]] = {}
+    for row in rows:
+        label = row.get("algorithm_label")
+        if not isinstance(label, str) or not label:
+            label = str(row.get("algorithm", algorithm))
+        groups.setdefault(label, []).append(row)
+    return [(label, _Measured(r)) for label, r in groups.items()], known
+
+
+# ---------------------------------------------------------------------------
+# the three kinds of tables
+
+def _series_test(sequence: str) -> str | None:
+    n = _numbers(sequence)
+    if len(n) != 1 or not 1 <= int(n[0]) <= len(_SERIES):
+        return None
+    return f"change-{_SERIES[int(n[0]) - 1]}"
+
+
+def _step_change_section(name: str, table: Mapping, measured: _Measured) -> tuple[str, list[str]]:
+    """Markdown of a step-change table (I, V, VII) and the list of missing comparisons."""
+    rows = [(r, "") for r in table["simulation"]]
+    rows += [(r, "†") for r in table["experiment"] if r.get("evident_section") == "simulation"]
+    missing: list[str] = []
+    footnotes: list[str] = []
+    used: dict[str, set[int]] = {}
+    lines = []
+    for row, mark in rows:
+        sequence = row.get("evident_sequence", row.get("sequence", ""))
+        printed = row.get("freq", "")
+        label = row.get("freq_evident", printed)
+        test_id = _series_test(sequence)
+        shown = printed.replace("\\rightarrow", "→")
+        if "freq_evident" in row:
+            shown += " ‡"
+            footnotes.append(f"‡ `{printed}`: {row.get('note', 'evident misprint')}; matched as "
+                             f"`{_measured_label(label)}`.")
+        if mark:
+            shown += " " + mark
+            footnotes.append(f"† `{printed}`: {row.get('note', 'printed under Experiment')}.")
+        m_row, why = measured.by_test(test_id) if test_id else (None, f"sequence '{sequence}' unknown")
+        k = None
+        if m_row is not None:
+            k = _step_index(m_row, label, used.setdefault(test_id, set()))
+            if k is None:
+                why = f"{test_id} has no step {_measured_label(label)}"
+                m_row = None
+            else:
+                used[test_id].add(k)
+        if m_row is None:
+            missing.append(f"{sequence} {shown.rstrip(' †‡')}: {why}")
+        dec_e = _decimals(table, "e2_1", row.get("e2_1", 0.0))
+        dec_m = _decimals(table, "max_e", row.get("max_e", 0.0))
+        e2 = _value(m_row, f"e2_step{k}", 1e3) if k else None
+        mx = _value(m_row, f"max_abs_step{k}", 1e3) if k else None
+        if m_row is not None and (e2 is None or mx is None):
+            missing.append(f"{sequence} {shown.rstrip(' †‡')}: {test_id} step {k} lacks a metric value")
+        lines.append([sequence, shown, f"{test_id} step {k}" if k else "-"]
+                     + _cells(row.get("e2_1"), e2, dec_e) + _cells(row.get("max_e"), mx, dec_m))
+    header = ["seq.", "freq. (Hz)", "measured"] + _metric_header("‖e‖² (1)") + _metric_header("max e")
+    parts = [f"### Table {name}: {table.get('title', '')} (simulation)", "",
+             _units_line(table, [("e2_1", "‖e‖² (1)"), ("max_e", "max e")])
+             + " Measured: ‖e‖² over the 3 s after the step, max e over the first 1 s after it.", "",
+             _table(header, lines), ""]
+    parts += [f"- {f}" for f in dict.fromkeys(footnotes)]
+    return "\n".join(parts).rstrip() + "\n", missing
+
+
+def _simple_step_section(name: str, table: Mapping, measured: _Measured) -> tuple[str, list[str], set[int]]:
+    """Markdown of a simple-step table (II, IV, VI), missing comparisons, matched rows."""
+    rows = table["simulation"]
+    n_tones = max((len(r.get("da_db", [])) for r in rows), default=1) or 1
+    metrics: list[tuple[str, str, str, float, int | None]] = []
+    for key, label, column, scale in _STEP_METRICS:
+        if key == "da_db":
+            for i in range(n_tones):
+                metrics.append((key, f"DA{i + 1}" if n_tones > 1 else "DA", column.format(i=i + 1), scale, i))
+        else:
+            metrics.append((key, label, column, scale, None))
+    header = ["freq. (Hz)", "measured"]
+    for _, label, _, _, _ in metrics:
+        header += _metric_header(label)
+    lines, missing, matched = [], [], set()
+    for row in rows:
+        tones = _numbers(row.get("freq"))
+        m_row, why = measured.simple_step(tones)
+        if m_row is None:
+            missing.append(f"{row.get('freq')} Hz: {why}")
+        else:
+            matched.add(id(m_row))
+        line = [str(row.get("freq", "")), str(m_row.get("test_id", "-")) if m_row is not None else "-"]
+        absent = []
+        for key, label, column, scale, i in metrics:
+            pub = row.get(key)
+            if i is not None:
+                pub = pub[i] if isinstance(pub, list) and i < len(pub) else None
+            meas = _value(m_row, column, scale)
+            if m_row is not None and meas is None:
+                absent.append(column)
+            line += _cells(pub, meas, _decimals(table, key, pub if pub is not None else 0.0))
+        if absent:
+            missing.append(f"{row.get('freq')} Hz: {m_row.get('test_id')} lacks {', '.join(absent)}")
+        lines.append(line)
+    units = _units_line(table, [("ga_db", "GA, DA, max. amp."), ("max_amp_hz", "@"), ("e2_1", "‖e‖²"),
+                                ("max_e", "max e")])
+    parts = [f"### Table {name}: {table.get('title', '')} (simulation)", "", units, "",
+             _table(header, lines), ""]
+    return "\n".join(parts), missing, matched
+
+
+def _chirp_section(table: Mapping, level: int, measured: _Measured) -> tuple[str, list[str]]:
+    """Markdown of the Table III row of ``level`` and the missing comparisons."""
+    rows = [r for r in table["simulation"] if r.get("level") == level]
+    missing: list[str] = []
+    header = ["level", "measured"]
+    for _, label, _, _, _ in _CHIRP_METRICS:
+        header += _metric_header(label)
+    lines = []
+    m_row, why = measured.chirp()
+    if m_row is None:
+        missing.append(f"level {level} chirp: {why}")
+    for row in rows:
+        line = [f"Level {level}", str(m_row.get("test_id", "")) if m_row is not None else "-"]
+        absent = []
+        for key, _, column, scale, _unit in _CHIRP_METRICS:
+            meas = _value(m_row, column, scale)
+            if m_row is not None and meas is None:
+                absent.append(column)
+            line += _cells(row.get(key), meas, _decimals(table, key, row.get(key, 0.0)))
+        if absent:
+            missing.append(f"level {level} chirp: {m_row.get('test_id')} lacks {', '.join(absent)}")
+        lines.append(line)
+    if not rows:
+        missing.append(f"Table III has no simulation row for level {level}")
+    units = table.get("units", {})
+    parts = [f"### Table III: {table.get('title', '')} — level-{level} row (simulation)", "",
+             f"Published units — max e: {units.get('max_e', '?')}; E(e²): {units.get('ms', '?')}.", "",
+             _table(header, lines), ""]
+    return "\n".join(parts), missing
+
+
+# ---------------------------------------------------------------------------
+# public API
+
+def published_comparison(frame: pd.DataFrame, suite: str, algorithm: str = "anbdo-multiq", *,
+                         published: Mapping | None = None) -> str:
+    """Markdown comparing the published simulation results with measured ones.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        Summary frame, one row per algorithm x test (columns as written by
+        :func:`benchmark.results.summary_frame`: ``suite``, ``test_id``, ``test_kind``,
+        ``tones_hz``, ``algorithm``, ``algorithm_label``, the metrics in SI units and
+        ``error``). Missing columns, rows or values are reported, never fatal.
+    suite : str
+        ``"level1"``, ``"level2"`` or ``"level3"``.
+    algorithm : str, optional
+        Algorithm name (or label) whose rows are compared; several labels of one
+        algorithm name get one section each.
+    published : mapping, optional
+        Data of :func:`load_published`; read from the default file when omitted.
+
+    Returns
+    -------
+    str
+        Markdown: for the suite's step-change table, simple-step table and Table III
+        row, each published simulation number (``pub``) beside the measured one
+        (``meas``, converted to the published units) and ``Δ = meas - pub``, three
+        columns per metric; ``-`` where nothing was measured, with the reason listed
+        under the table.
+
+    Raises
+    ------
+    UnknownNameError
+        ``suite`` is not one of the three levels.
+    """
+    if suite not in SUITE_TABLES:
+        raise UnknownNameError("suite with published results", suite, SUITE_TABLES)
+    data = published if published is not None else load_published()
+    tables = data["tables"]
+    change_name, step_name, level = SUITE_TABLES[suite]
+    groups, known = _select(frame, suite, algorithm)
+    parts = [f"# Published vs measured: {suite}, {algorithm}", "",
+             f"Published: {data['source']['citation']} — simulation rows of Tables {change_name}, "
+             f"{step_name} and the level-{level} row of Table III, numbers as printed.",
+             "Measured: this harness's summary frame, converted to the published units. "
+             "Δ = measured − published.", ""]
+    report_missing = bool(groups)
+    if not groups:
+        why = (f"the frame has no rows of algorithm '{algorithm}' in suite {suite}"
+               + (f" (algorithms present: {', '.join(known)})" if known else ""))
+        parts += [f"**No measured rows:** {why}; every measured cell is '-'.", ""]
+        groups = [(algorithm, _Measured([]))]
+    for label, measured in groups:
+        if len(groups) > 1 or label != algorithm:
+            parts += [f"## Measured: `{label}`", ""]
+        text, missing = _step_change_section(change_name, tables[change_name], measured)
+        parts += [text]
+        parts += _missing_block(missing, report_missing)
+        text, missing, matched = _simple_step_section(step_name, tables[step_name], measured)
+        parts += [text]
+        parts += _missing_block(missing, report_missing)
+        extra = [str(r.get("test_id", "")) for r in measured.rows
+                 if measured._kind(r) == "simple_step" and id(r) not in matched and not measured._error(r)]
+        if extra:
+            parts += [f"Measured simple steps with no published simulation row: {', '.join(extra)}.", ""]
+        text, missing = _chirp_section(tables["III"], level, measured)
+        parts += [text]
+        parts += _missing_block(missing, report_missing)
+    notes = [(name, tables[name]["note"]) for name in (change_name, step_name, "III") if tables[name].get("note")]
+    if notes:
+        parts += ["## Transcription notes", ""] + [f"- Table {n}: {note}" for n, note in notes] + [""]
+    return "\n".join(parts).rstrip() + "\n"
+
+
+def _missing_block(missing: list[str], show: bool = True) -> list[str]:
+    if not missing or not show:
+        return []
+    return ["Not compared (measured cells '-'):", ""] + [f"- {m}" for m in missing] + [""]
+
+
+def write_published(folder: Path | str, frame: pd.DataFrame, suite: str,
+                    algorithm: str = "anbdo-multiq") -> Path:
+    """Write :func:`published_comparison` to ``<folder>/published.md`` atomically.
+
+    Parameters
+    ----------
+    folder : path-like
+        Output folder (created if needed).
+    frame : pandas.DataFrame
+        Summary frame of the suite.
+    suite : str
+        ``"level1"``, ``"level2"`` or ``"level3"``.
+    algorithm : str, optional
+        Algorithm name (or label) to compare.
+
+    Returns
+    -------
+    pathlib.Path
+        Path of the written file. The text goes to a temporary file in ``folder``
+        that is then renamed over ``published.md`` (``os.replace``), so readers never
+        see a partial file.
+    """
+    path = Path(folder) / "published.md"
+    atomic_write_text(path, published_comparison(frame, suite, algorithm))
+    return path
