@@ -26,12 +26,16 @@ from .algorithms.base import parameter_label
 from .errors import BenchmarkError
 from .plant import Plant, derive_rng
 from .registry import DEFAULT_PLANT, algorithm_class, algorithm_names, load_plant, make_algorithm
+from .published import write_published
 from .results import load_trace, save_trace, slug, write_json, write_summary
 from .scenarios import Suite, TestSpec, disturbance, load_suite
 from .scoring import score_test
 from .simulate import external_output, open_loop, simulate
 
-__all__ = ["AlgorithmChoice", "RunConfig", "run_suite", "run_test"]
+__all__ = ["AlgorithmChoice", "RunConfig", "run_suite", "run_test", "PUBLISHED_SUITES"]
+
+PUBLISHED_SUITES = ("level1", "level2", "level3")
+"""Suites with published results (Chen & Tomizuka 2013) written beside the summary as ``published.md``."""
 
 
 @dataclass(frozen=True)
@@ -214,4 +218,6 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
                 progress(f"{suite.name:8s} {choice.label:24s} {test.test_id:26s} {status}")
     frame = write_summary(folder, [{k: v for k, v in r.items() if k != "spec_key"} for r in rows],
                           f"{suite.name}: {suite.description}")
+    if suite.name in PUBLISHED_SUITES:
+        write_published(folder, frame, suite.name)
     return frame

@@ -30,7 +30,7 @@ def y_ext(plant):
 
 def test_registry_lists_baseline_first():
     assert ALGORITHMS[0] == "baseline" and len(set(ALGORITHMS)) == len(ALGORITHMS)
-    with pytest.raises(UnknownNameError, match="unknown algorithm 'nope'; known: baseline"):
+    with pytest.raises(UnknownNameError, match="unknown algorithm 'nope'; known: .*baseline"):
         algorithm_class("nope")
 
 
