@@ -138,7 +138,7 @@ def simulate(plant: Plant, algorithm: Algorithm, y_ext: np.ndarray, *, seed: int
         state = ()
         step_fn = lambda _state, y, u_prev: float(algorithm.step(y, u_prev))  # noqa: E731
         compiled = False
-    loop = closed_loop_kernel if compiled else closed_loop_kernel.py_func
+    loop = closed_loop_kernel if compiled else getattr(closed_loop_kernel, "py_func", closed_loop_kernel)
     y = np.full(n, np.nan)
     u = np.full(n, np.nan)
     a = np.full(n, np.nan)

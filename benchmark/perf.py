@@ -1,0 +1,371 @@
+"""Speed benchmarks: ``python -m benchmark.perf`` (``make bench``).
+
+Writes ``<out>/bench.json`` and ``<out>/bench.md`` with, for every plant and algorithm:
+simulated samples per second of the compiled closed loop, real-time factor, mean
+microseconds per sample, compile time, peak traced memory, and, on the same closed loop
+over a short horizon, the speed-up against (a) the same code interpreted (numba's JIT
+disabled, in a subprocess) and (b) python-control's ``input_output_response`` with the
+algorithm wrapped as a ``NonlinearIOSystem``. It also measures how the cost grows with
+the number of tones (1, 2, 3) and of harmonics (1 ... 174) with a synthetic per-sample
+recursion at 41.76 kHz (the HDD loop of Shahsavari, Pan & Horowitz has 58 harmonics, 116
+adapted parameters), and the wall time of the three level runs.
+
+Figures are measurements on the machine that runs the benchmark; nothing here is asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from .algorithms.base import KernelAlgorithm, LoopContext
+from .lti import DiscreteTF, sos_from_zpk
+from .plant import MovingAverageNoise, Plant
+from .registry import algorithm_class, algorithm_names, load_plant, plant_names
+from .results import atomic_write_text, write_json
+from .runner import AlgorithmChoice, effective_params
+from .scenarios import disturbance, load_suite
+from .simulate import closed_loop_kernel, external_output, simulate
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# ------------------------------------------------------------------------------------------
+# inputs
+def level_input(plant: Plant, level: int, seconds: float | None = None):
+    """External output of the first simple-step test of ``level`` (optionally truncated)."""
+    suite = load_suite(f"level{level}")
+    test = next(t for t in suite.tests if t.kind == "simple_step")
+    p, _ = disturbance(test, plant.fs)
+    y_ext = external_output(plant, p, plant.noise.sample(p.size, 0, test.test_id))
+    if seconds is not None:
+        y_ext = y_ext[: int(seconds * plant.fs)]
+    return suite, y_ext
+
+
+def make(name: str, suite, **params):
+    """Algorithm with the suite's defaults (e.g. the number of tones) and overrides."""
+    choice = AlgorithmChoice(name, params)
+    return algorithm_class(name)(**effective_params(suite, choice))
+
+
+# ------------------------------------------------------------------------------------------
+# compiled closed loop
+def time_compiled(plant: Plant, algorithm_factory, y_ext: np.ndarray, repeats: int = 3) -> dict:
+    """Compile time, best-of-``repeats`` wall time and traced peak memory of a closed loop."""
+    t0 = time.perf_counter()
+    simulate(plant, algorithm_factory(), y_ext[:16])
+    compile_s = time.perf_counter() - t0
+    walls = []
+    for _ in range(repeats):
+        result = simulate(plant, algorithm_factory(), y_ext, raise_on_divergence=False)
+        walls.append(result.wall_s)
+    tracemalloc.start()
+    simulate(plant, algorithm_factory(), y_ext, raise_on_divergence=False)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    wall = min(walls)
+    sps = y_ext.size / wall
+    return {"samples": int(y_ext.size), "compile_s": compile_s, "wall_s": wall, "samples_per_s": sps,
+            "us_per_sample": 1e6 / sps, "real_time_factor": sps / plant.fs,
+            "peak_traced_mb": peak / 2**20, "diverged_at": int(result.diverged_at), "y": result.y}
+
+
+# ------------------------------------------------------------------------------------------
+# python-control reference: the same loop, the algorithm as a NonlinearIOSystem
+def python_control_loop(plant: Plant, algorithm_factory, y_ext: np.ndarray) -> dict:
+    """Simulate the closed loop with ``control.input_output_response``.
+
+    The secondary path is a discrete state-space system; the algorithm is an
+    ``nlsys`` whose state is its flattened state arrays, and whose update and output
+    functions run the same (compiled) step function on a copy of that state, so
+    python-control's repeated output evaluations stay pure.
+    """
+    import control as ct
+
+    algo = algorithm_factory()
+    algo.reset(LoopContext(plant.fs, y_ext.size, plant.nominal, plant.controller, plant.input_limit, 0))
+    step_fn, state = algo.kernel()
+    shapes = [s.shape for s in state]
+    sizes = [s.size for s in state]
+    offsets = np.cumsum([0] + sizes)
+    dtypes = [s.dtype for s in state]
+    lim = plant.input_limit
+
+    def unpack(x):
+        return tuple(np.array(x[offsets[i]:offsets[i + 1]], dtype=dtypes[i]).reshape(shapes[i])
+                     for i in range(len(state)))
+
+    def pack(st):
+        return np.concatenate([s.ravel().astype(float) for s in st]) if st else np.zeros(0)
+
+    # algorithm state + the previous applied control
+    def updfcn(t, x, u, params):
+        st = unpack(x[:-1])
+        a = step_fn(st, float(u[0]), float(x[-1]))
+        return np.concatenate([pack(st), [min(max(a, -lim), lim)]])
+
+    def outfcn(t, x, u, params):
+        st = unpack(x[:-1])
+        return np.array([min(max(step_fn(st, float(u[0]), float(x[-1])), -lim), lim)])
+
+    dt = 1.0 / plant.fs
+    x0 = np.concatenate([pack(state), [0.0]])
+    alg_sys = ct.nlsys(updfcn, outfcn, inputs=["y"], outputs=["u"], states=x0.size, dt=dt, name="alg")
+    g = plant.secondary
+    g_sys = ct.ss(ct.tf(np.concatenate([g.b, np.zeros(max(0, g.a.size - g.b.size))]),
+                        np.concatenate([g.a, np.zeros(max(0, g.b.size - g.a.size))]), dt),
+                  inputs=["u"], outputs=["yg"], name="G")
+    summing = ct.summing_junction(inputs=["yg", "yext"], output="y", dt=dt, name="sum")
+    loop = ct.interconnect([g_sys, alg_sys, summing], inputs=["yext"], outputs=["y"], dt=dt)
+    t = np.arange(y_ext.size) * dt
+    t0 = time.perf_counter()
+    # interconnected state: the subsystems' states in list order (G, then the algorithm)
+    resp = ct.input_output_response(loop, t, y_ext, X0=np.concatenate([np.zeros(g_sys.nstates), x0]))
+    wall = time.perf_counter() - t0
+    return {"wall_s": wall, "us_per_sample": 1e6 * wall / y_ext.size, "y": np.asarray(resp.outputs).ravel()}
+
+
+def interpreted_us_per_sample(algorithm: str, level: int, samples: int, plant_data: str | None) -> float:
+    """Run the same loop with numba's JIT disabled in a subprocess; mean us per sample."""
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    if plant_data:
+        env["ARB_GIPSA_DIR"] = plant_data
+    out = subprocess.run([sys.executable, "-m", "benchmark.perf", "--worker-interpreted", algorithm,
+                          "--level", str(level), "--samples", str(samples)], env=env, cwd=REPO,
+                         capture_output=True, text=True, timeout=1800)
+    if out.returncode:
+        raise RuntimeError(out.stderr.strip().splitlines()[-1] if out.stderr else "worker failed")
+    return float(json.loads(out.stdout.strip().splitlines()[-1])["us_per_sample"])
+
+
+# ------------------------------------------------------------------------------------------
+# synthetic harmonic recursion (stands in for the HDD loop until that plant exists)
+@numba.njit(cache=True)
+def harmonic_afc_step(state, y, u_prev):
+    """Adaptive feedforward of H harmonics: oscillators, phase-compensated LMS, 2H parameters.
+
+    ``state = (osc (H, 2), theta (H, 2), comp (H, 2) plant response re/im, par [mu])``.
+    """
+    osc, theta, comp, rot, par = state
+    mu = par[0]
+    out = 0.0
+    for h in range(osc.shape[0]):
+        c, s = osc[h, 0], osc[h, 1]
+        # filtered regressor: the plant response at harmonic h applied to (cos, sin)
+        fc = comp[h, 0] * c - comp[h, 1] * s
+        fs_ = comp[h, 0] * s + comp[h, 1] * c
+        theta[h, 0] -= mu * y * fc
+        theta[h, 1] -= mu * y * fs_
+        out += theta[h, 0] * c + theta[h, 1] * s
+        # advance the oscillator by one sample (rotation), renormalised
+        cn = rot[h, 0] * c - rot[h, 1] * s
+        sn = rot[h, 1] * c + rot[h, 0] * s
+        g = 1.5 - 0.5 * (cn * cn + sn * sn)
+        osc[h, 0] = g * cn
+        osc[h, 1] = g * sn
+    return out
+
+
+class HarmonicAFC(KernelAlgorithm):
+    """Synthetic per-sample recursion of ``harmonics`` harmonics of ``f0_hz`` (not registered)."""
+
+    name = "synthetic-harmonic-afc"
+    summary = "benchmark-only recursion"
+    defaults = {"harmonics": 58, "f0_hz": 120.0, "mu": 1e-3}
+
+    def build(self, context: LoopContext):
+        h = np.arange(1, self.params["harmonics"] + 1)
+        w = 2 * np.pi * self.params["f0_hz"] * h / context.fs
+        resp = context.nominal.freq_response(self.params["f0_hz"] * h)
+        comp = np.stack([resp.real, resp.imag], axis=1) / np.maximum(np.abs(resp), 1e-9)[:, None]
+        osc = np.stack([np.ones_like(w), np.zeros_like(w)], axis=1)
+        rot = np.stack([np.cos(w), np.sin(w)], axis=1)
+        return harmonic_afc_step, (osc, np.zeros((h.size, 2)), comp, rot, np.array([self.params["mu"]]))
+
+
+def synthetic_hdd_plant(fs: float = 41760.0) -> Plant:
+    """A stable 6th-order plant with one sample of delay at 41.76 kHz (synthetic)."""
+    poles = []
+    for f0, zeta in ((300.0, 0.3), (3000.0, 0.05), (7000.0, 0.02)):
+        w0 = 2 * np.pi * f0
+        z = np.exp(complex(-zeta * w0 / fs, w0 / fs * np.sqrt(1 - zeta**2)))
+        poles += [z, np.conj(z)]
+    sos = sos_from_zpk([], poles, 1.0)
+    g = DiscreteTF.from_sos(sos, fs, 1, "synthetic G")
+    g_dc = abs(g.freq_response([0.0])[0])
+    sos[0, :3] /= g_dc
+    g = DiscreteTF.from_sos(sos, fs, 1, "synthetic G")
+    one = DiscreteTF([1.0], [1.0], fs, "W")
+    zero = DiscreteTF([0.0], [1.0], fs, "C")
+    return Plant("synthetic-hdd", fs, g, one, g, zero, MovingAverageNoise(1e-3), 1e6, 1e6, 1e6,
+                 "synthetic", "generated")
+
+
+def harmonic_input(plant: Plant, harmonics: int, seconds: float = 1.0, f0: float = 120.0) -> np.ndarray:
+    n = int(seconds * plant.fs)
+    t = np.arange(n) / plant.fs
+    rng = np.random.default_rng(0)
+    phases = rng.uniform(0, 2 * np.pi, harmonics)
+    y = np.zeros(n)
+    for h in range(1, harmonics + 1):
+        y += 0.05 * np.sin(2 * np.pi * f0 * h * t + phases[h - 1])
+    return y + 1e-3 * rng.standard_normal(n)
+
+
+# ------------------------------------------------------------------------------------------
+def level_run_wall(out_dir: Path) -> dict:
+    """Wall time of ``python -m benchmark run level1/2/3`` (every algorithm), in subprocesses."""
+    walls = {}
+    for level in (1, 2, 3):
+        t0 = time.perf_counter()
+        r = subprocess.run([sys.executable, "-m", "benchmark", "run", f"level{level}", "--fresh",
+                            "--no-traces", "--out", str(out_dir)], cwd=REPO, capture_output=True,
+                           text=True, timeout=3600)
+        walls[f"level{level}"] = time.perf_counter() - t0
+        if r.returncode:
+            walls[f"level{level}_error"] = r.stderr.strip()[-300:]
+    walls["total"] = sum(v for k, v in walls.items() if k.startswith("level") and not k.endswith("error"))
+    return walls
+
+
+def run(out: Path, short_s: float = 1.0, plant_data: str | None = None, skip_suites: bool = False,
+        skip_interpreted: bool = False) -> dict:
+    """Run every benchmark and write ``bench.json`` and ``bench.md`` to ``out``."""
+    report: dict = {"machine": {"python": platform.python_version(), "numpy": np.__version__,
+                                "numba": numba.__version__, "cpu_count": os.cpu_count(),
+                                "platform": platform.platform()},
+                    "closed_loop": [], "tones": [], "harmonics": []}
+    for plant_name in plant_names():
+        plant = load_plant(plant_name, plant_data)
+        for name in algorithm_names():
+            level = 3 if name != "baseline" else 1
+            suite, y_ext = level_input(plant, level)
+            factory = lambda: make(name, suite)  # noqa: E731
+            row = {"plant": plant_name, "plant_model": plant.model_source, "algorithm": name,
+                   "level": level, "fs_hz": plant.fs}
+            full = time_compiled(plant, factory, y_ext)
+            full.pop("y")
+            row.update(full)
+            short = y_ext[: int(short_s * plant.fs)]
+            short_c = time_compiled(plant, factory, short)
+            row["short_samples"] = int(short.size)
+            row["short_us_per_sample"] = short_c["us_per_sample"]
+            try:
+                pc = python_control_loop(plant, factory, short)
+                row["python_control_us_per_sample"] = pc["us_per_sample"]
+                row["speedup_vs_python_control"] = pc["us_per_sample"] / short_c["us_per_sample"]
+                row["python_control_max_abs_diff"] = float(np.max(np.abs(pc["y"] - short_c["y"])))
+            except Exception as exc:  # report, do not hide
+                row["python_control_error"] = f"{type(exc).__name__}: {exc}"
+            if not skip_interpreted:
+                try:
+                    us = interpreted_us_per_sample(name, level, short.size, plant_data)
+                    row["interpreted_us_per_sample"] = us
+                    row["speedup_vs_interpreted"] = us / short_c["us_per_sample"]
+                except Exception as exc:
+                    row["interpreted_error"] = str(exc)
+            report["closed_loop"].append(row)
+            print(f"closed loop {plant_name} {name}: {row['samples_per_s']:,.0f} samples/s "
+                  f"({row['us_per_sample']:.3f} us/sample), x{row.get('speedup_vs_python_control', float('nan')):.0f} "
+                  f"vs python-control, x{row.get('speedup_vs_interpreted', float('nan')):.0f} vs interpreted",
+                  flush=True)
+        if "anbdo-multiq" in algorithm_names():
+            for level in (1, 2, 3):
+                suite, y_ext = level_input(plant, level)
+                r = time_compiled(plant, lambda: make("anbdo-multiq", suite), y_ext)
+                report["tones"].append({"plant": plant_name, "algorithm": "anbdo-multiq", "tones": level,
+                                        "samples_per_s": r["samples_per_s"], "us_per_sample": r["us_per_sample"]})
+    hdd = synthetic_hdd_plant()
+    for h in (1, 2, 4, 8, 16, 29, 58, 116, 174):
+        y_ext = harmonic_input(hdd, h)
+        r = time_compiled(hdd, lambda: HarmonicAFC(harmonics=h), y_ext)
+        report["harmonics"].append({"harmonics": h, "adapted_parameters": 2 * h, "fs_hz": hdd.fs,
+                                    "samples_per_s": r["samples_per_s"], "us_per_sample": r["us_per_sample"],
+                                    "real_time_factor": r["real_time_factor"]})
+        print(f"harmonics {h:3d}: {r['samples_per_s']:,.0f} samples/s, x{r['real_time_factor']:.1f} real time",
+              flush=True)
+    if not skip_suites:
+        with tempfile.TemporaryDirectory() as tmp:
+            report["level_runs_wall_s"] = level_run_wall(Path(tmp))
+        print(f"level runs: {report['level_runs_wall_s']}", flush=True)
+    report["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "bench.json", report)
+    atomic_write_text(out / "bench.md", markdown(report))
+    return report
+
+
+def markdown(report: dict) -> str:
+    """The benchmark report as Markdown tables."""
+    def f(v, d=2):
+        return "-" if v is None else (f"{v:,.{d}f}" if isinstance(v, float) else str(v))
+    lines = ["# arb-bench speed", "", f"Machine: {report['machine']}", "",
+             "## Closed loop (compiled), per plant and algorithm", "",
+             "| plant | model | algorithm | level | samples/s | real-time factor | us/sample | compile (s) | "
+             "peak traced (MB) | x vs interpreted | x vs python-control | max abs diff vs python-control |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in report["closed_loop"]:
+        lines.append(f"| {r['plant']} | {r['plant_model'][:24]} | {r['algorithm']} | {r['level']} | "
+                     f"{f(r['samples_per_s'], 0)} | {f(r['real_time_factor'], 0)} | {f(r['us_per_sample'], 3)} | "
+                     f"{f(r['compile_s'])} | {f(r['peak_traced_mb'])} | {f(r.get('speedup_vs_interpreted'), 0)} | "
+                     f"{f(r.get('speedup_vs_python_control'), 0)} | {f(r.get('python_control_max_abs_diff'), 3)} |")
+    lines += ["", "Ratios are measured on the first "
+              f"{report['closed_loop'][0]['short_samples'] if report['closed_loop'] else '-'} samples of the same "
+              "closed loop; 'interpreted' is the same code with numba's JIT disabled.", "",
+              "## Cost against the number of tones (anbdo-multiq)", "", "| plant | tones | samples/s | us/sample |",
+              "|---|---|---|---|"]
+    lines += [f"| {r['plant']} | {r['tones']} | {f(r['samples_per_s'], 0)} | {f(r['us_per_sample'], 3)} |"
+              for r in report["tones"]]
+    lines += ["", "## Cost against the number of harmonics (synthetic recursion, 41.76 kHz)", "",
+              "| harmonics | adapted parameters | samples/s | us/sample | real-time factor |", "|---|---|---|---|---|"]
+    lines += [f"| {r['harmonics']} | {r['adapted_parameters']} | {f(r['samples_per_s'], 0)} | "
+              f"{f(r['us_per_sample'], 3)} | {f(r['real_time_factor'], 1)} |" for r in report["harmonics"]]
+    if "level_runs_wall_s" in report:
+        lines += ["", "## Level runs (every registered algorithm, fresh, in subprocesses)", "",
+                  "| run | wall (s) |", "|---|---|"]
+        lines += [f"| {k} | {f(v) if isinstance(v, float) else v} |" for k, v in report["level_runs_wall_s"].items()]
+    lines += ["", f"Peak RSS of the benchmark process: {report['peak_rss_mb']:.0f} MB", ""]
+    return "\n".join(lines)
+
+
+def _worker_interpreted(algorithm: str, level: int, samples: int) -> None:
+    plant = load_plant()  # ARB_GIPSA_DIR (set by the parent) selects the official models
+    suite, y_ext = level_input(plant, level)
+    y_ext = y_ext[:samples]
+    result = simulate(plant, make(algorithm, suite), y_ext, compiled=False, raise_on_divergence=False)
+    print(json.dumps({"us_per_sample": result.us_per_sample}))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmark.perf", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", default="results/bench")
+    parser.add_argument("--short", type=float, default=1.0, help="short horizon for the ratios (s)")
+    parser.add_argument("--plant-data", metavar="DIR")
+    parser.add_argument("--skip-suites", action="store_true")
+    parser.add_argument("--skip-interpreted", action="store_true")
+    parser.add_argument("--worker-interpreted", metavar="ALGORITHM", help=argparse.SUPPRESS)
+    parser.add_argument("--level", type=int, default=1, help=argparse.SUPPRESS)
+    parser.add_argument("--samples", type=int, default=800, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker_interpreted:
+        _worker_interpreted(args.worker_interpreted, args.level, args.samples)
+        return 0
+    run(Path(args.out), args.short, args.plant_data, args.skip_suites, args.skip_interpreted)
+    print(f"wrote {Path(args.out) / 'bench.json'} and {Path(args.out) / 'bench.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
