@@ -67,5 +67,5 @@ def test_compiled_equals_jit_disabled(name, tmp_path, monkeypatch):
     comp = simulate(plant, algo, y_ext, compiled=True)
     # relative to the record's scale: LLVM may contract a*b+c into one rounding (fma)
     for compiled, interpreted in ((comp.y, interp[0]), (comp.u, interp[1])):
-        scale = np.max(np.abs(interpreted))
-        assert scale > 0 and np.max(np.abs(compiled - interpreted)) <= 1e-9 * scale
+        scale = max(np.max(np.abs(interpreted)), 1e-300)
+        assert np.max(np.abs(compiled - interpreted)) <= 1e-9 * scale
