@@ -731,6 +731,15 @@ def _out(arr: NDArray[np.float64]) -> float | NDArray[np.float64]:
     return float(arr) if arr.ndim == 0 else arr
 
 
+def _satisfaction(value: ArrayLike, spec_db: float, name: str, at_least: bool
+                  ) -> float | NDArray[np.float64]:
+    """100 when the spec is met, else 100 - |shortfall| / spec * 100, floored at 0."""
+    s = _spec(spec_db)
+    v = _measured(value, name)
+    met = v >= s if at_least else v <= s
+    return _out(np.maximum(np.where(met, 100.0, 100.0 - np.abs(s - v) / s * 100.0), 0.0))
+
+
 def ga_satisfaction_pct(ga_db: ArrayLike, spec_db: float = 30.0
                         ) -> float | NDArray[np.float64]:
     """BSI percentage of the global-attenuation criterion (a minimum spec).
@@ -752,10 +761,7 @@ def ga_satisfaction_pct(ga_db: ArrayLike, spec_db: float = 30.0
     float or ndarray
         Percentage in [0, 100], element-wise for arrays.
     """
-    s = _spec(spec_db)
-    g = _measured(ga_db, "ga_db")
-    pct = np.where(g >= s, 100.0, 100.0 - np.abs(s - g) / s * 100.0)
-    return _out(np.maximum(pct, 0.0))
+    return _satisfaction(ga_db, spec_db, "ga_db", at_least=True)
 
 
 def da_satisfaction_pct(da_db: ArrayLike, spec_db: float = 40.0
@@ -778,10 +784,7 @@ def da_satisfaction_pct(da_db: ArrayLike, spec_db: float = 40.0
     float or ndarray
         Percentage in [0, 100], element-wise for arrays.
     """
-    s = _spec(spec_db)
-    d = _measured(da_db, "da_db")
-    pct = np.where(d >= s, 100.0, 100.0 - np.abs(s - d) / s * 100.0)
-    return _out(np.maximum(pct, 0.0))
+    return _satisfaction(da_db, spec_db, "da_db", at_least=True)
 
 
 def ma_satisfaction_pct(ma_db: ArrayLike, spec_db: float = 6.0
@@ -805,10 +808,7 @@ def ma_satisfaction_pct(ma_db: ArrayLike, spec_db: float = 6.0
     float or ndarray
         Percentage in [0, 100], element-wise for arrays.
     """
-    s = _spec(spec_db)
-    m = _measured(ma_db, "ma_db")
-    pct = np.where(m <= s, 100.0, 100.0 - np.abs(m - s) / s * 100.0)
-    return _out(np.maximum(pct, 0.0))
+    return _satisfaction(ma_db, spec_db, "ma_db", at_least=False)
 
 
 def benchmark_satisfaction_pct(scores: Iterable[ArrayLike] | ArrayLike) -> float:

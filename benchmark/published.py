@@ -35,14 +35,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 import pandas as pd
 
 from .config import REPO_ROOT
+from .config import read_toml
 from .errors import ConfigError, UnknownNameError
 from .results import atomic_write_text
 
@@ -106,13 +102,7 @@ def load_published(path: Path | str | None = None) -> dict:
         The file is missing, is not valid TOML, or lacks a table or row list.
     """
     path = Path(path) if path is not None else DEFAULT_PATH
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(path, "(file)", "file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, "(syntax)", f"valid TOML ({exc})") from None
+    data = read_toml(path).data
     if not isinstance(data.get("source"), dict) or not isinstance(data["source"].get("citation"), str):
         raise ConfigError(path, "source.citation", "a string")
     tables = data.get("tables")
