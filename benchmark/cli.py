@@ -45,6 +45,19 @@ def parse_params(items: list[str], algorithms: list[str]) -> dict[str, dict]:
     return out
 
 
+def typed_params(name: str, params: dict) -> dict:
+    """CLI strings converted to the types of the algorithm's defaults (unknown names raise)."""
+    from .algorithms.base import coerce_param
+    from .errors import UnknownNameError
+    from .registry import algorithm_class
+
+    defaults = algorithm_class(name).defaults
+    for key in params:
+        if key not in defaults:
+            raise UnknownNameError(f"parameter of algorithm {name}", key, defaults)
+    return {k: coerce_param(name, k, defaults[k], v) for k, v in params.items()}
+
+
 def _cmd_list(args) -> int:
     from .registry import algorithm_class, algorithm_names, plant_names, suite_names
 
@@ -70,7 +83,7 @@ def _cmd_run(args) -> int:
 
     names = args.algorithm or algorithm_names()
     params = parse_params(args.param or [], names)
-    choices = [AlgorithmChoice(n, params[n]) for n in names]
+    choices = [AlgorithmChoice(n, typed_params(n, params[n])) for n in names]
     config = RunConfig(seed=args.seed, compiled=not args.interpreted, residual_bound=args.residual_bound,
                        save_traces=not args.no_traces, resume=not args.fresh)
     frame = run_suite(args.suite, choices, plant=args.plant, plant_data=args.plant_data, out=args.out,

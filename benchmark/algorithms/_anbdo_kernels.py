@@ -50,7 +50,13 @@ P_RESTART_THR = 19     # restart when E[e^2]/E[w^2] > restart_thr (after holdoff
 P_GATE_STEP = 20       # gate increment per sample (1 / ramp samples)
 P_FS = 21              # sampling rate
 P_F_MAX = 22           # largest diagonal of F (covariance bound)
-NP_FLOAT = 23
+P_C_SLOW = 23          # EMA coefficient of the slow error reference and of the tone reference
+P_X_TOL = 24           # RLS converged when max |x - x_ref| < x_tol
+P_JUMP = 25            # restart needs E[e^2] > jump * slow E[e^2]
+P_C_JREF = 26          # EMA coefficient of the slow error reference
+P_C_COMP = 27          # the OE compensator theta_c follows theta_hat at this rate (0: fixed)
+P_LAMBDA_OE = 28       # forgetting factor at the start of the OE stage (at most)
+NP_FLOAT = 29
 
 # indices of the int parameter array PI
 PI_N = 0               # number of tones
@@ -80,7 +86,8 @@ S_LAMBDA = 4
 S_ALPHA_PAA = 5
 S_GATE = 6
 S_UMAX = 7             # diagnostics: largest |a|
-NS_FLOAT = 8
+S_EE_SLOW = 8          # slow energy of the prediction error (jump reference)
+NS_FLOAT = 9
 
 # indices of the int state SI
 SI_K = 0               # sample counter
@@ -285,7 +292,7 @@ def _q_filter(r, n, nblk, iir, qnum, qden, qx, qy):
 def anbdo_step(state, y, u_prev):
     """One sample of the adaptive NBDO: returns the contribution ``a(k) = -c(k)``."""
     (P, PI, S, SI, g_sos, g_st, m_sos, m_st, dm_sos, dm_st, s0_sos, s0_st, bp_sos, bp_st,
-     theta, F, wh, eh, x, apoly, qnum, qden, qx, qy, phi, fphi, phic, thc, work,
+     theta, F, wh, eh, x, apoly, qnum, qden, qx, qy, phi, fphi, phic, thc, work, xref,
      log_f, log_th, log_stage, log_lam, log_det, log_gate) = state
     n = PI[PI_N]
     nn = 2 * n
@@ -344,7 +351,10 @@ def anbdo_step(state, y, u_prev):
             F[i, i] = f0
             thc[i] = theta[i]
         S[S_EE] = 0.0
+        S[S_EE_SLOW] = 0.0
         S[S_EW2] = S[S_EW]
+        for i in range(n):
+            xref[i] = x[i]
 
     # --- parameter adaptation ----------------------------------------------------------------
     alpha = S[S_ALPHA_PAA]
@@ -400,6 +410,8 @@ def anbdo_step(state, y, u_prev):
         S[S_LAMBDA] = P[P_LAMBDA_BAR] - P[P_LAMBDA_RATE] * (P[P_LAMBDA_BAR] - lam)
         if stage == 2:
             S[S_ALPHA_PAA] = P[P_ALPHA_PAA1] - P[P_ALPHA_RATE] * (P[P_ALPHA_PAA1] - alpha)
+            for i in range(n):
+                thc[i] += P[P_C_COMP] * (theta[i] - thc[i])
         SI[SI_T_STAGE] += 1
     elif k == 0:
         _project(theta, n, x, P[P_X_LO], P[P_X_HI], apoly)
@@ -416,22 +428,30 @@ def anbdo_step(state, y, u_prev):
         eh[j] = eh[j - 1]
     eh[1] = e
     S[S_EE] += P[P_C_ERR] * (e * e - S[S_EE])
+    S[S_EE_SLOW] += P[P_C_JREF] * (S[S_EE] - S[S_EE_SLOW])
+    dev = 0.0
+    for i in range(n):
+        xref[i] += P[P_C_SLOW] * (x[i] - xref[i])
+        dev = max(dev, abs(x[i] - xref[i]))
 
     # --- switching and restart -----------------------------------------------------------------
     if det == 1 and PI[PI_ADAPT] == 1 and PI[PI_PAA] == 2:
         ratio = S[S_EE] / max(S[S_EW2], 1e-300)
         ts = SI[SI_T_STAGE]
-        if stage == 1 and ts >= PI[PI_RLS_MIN] and (ratio < P[P_SWITCH_THR] or ts >= PI[PI_RLS_MAX]):
+        converged = ratio < P[P_SWITCH_THR] and dev < P[P_X_TOL]
+        jump = ratio > P[P_RESTART_THR] and S[S_EE] > P[P_JUMP] * S[S_EE_SLOW]
+        if stage == 1 and ts >= PI[PI_RLS_MIN] and (converged or ts >= PI[PI_RLS_MAX]):
             SI[SI_STAGE] = 2
             SI[SI_T_STAGE] = 0
             SI[SI_N_SWITCH] += 1
             S[S_ALPHA_PAA] = P[P_ALPHA_PAA0]
+            S[S_LAMBDA] = min(S[S_LAMBDA], P[P_LAMBDA_OE])
             f0 = P[P_F0_OE] / max(S[S_EW2], 1e-300)
             F[:, :] = 0.0
             for i in range(n):
                 F[i, i] = f0
                 thc[i] = theta[i]
-        elif ts >= PI[PI_HOLDOFF] and ratio > P[P_RESTART_THR]:
+        elif ts >= PI[PI_HOLDOFF] and jump:
             SI[SI_STAGE] = 1
             SI[SI_T_STAGE] = 0
             SI[SI_N_RESTART] += 1
@@ -441,6 +461,7 @@ def anbdo_step(state, y, u_prev):
             F[:, :] = 0.0
             for i in range(n):
                 F[i, i] = f0
+            S[S_EE_SLOW] = S[S_EE]
     elif det == 1 and PI[PI_ADAPT] == 1 and PI[PI_PAA] == 1 and SI[SI_T_STAGE] == PI[PI_RLS_MIN]:
         for i in range(n):     # OE alone: refresh the fixed compensator once
             thc[i] = theta[i]
@@ -477,7 +498,7 @@ def anbdo_step(state, y, u_prev):
 
 STATE_FIELDS = ("P", "PI", "S", "SI", "g_sos", "g_st", "m_sos", "m_st", "dm_sos", "dm_st",
                 "s0_sos", "s0_st", "bp_sos", "bp_st", "theta", "F", "wh", "eh", "x", "apoly",
-                "qnum", "qden", "qx", "qy", "phi", "fphi", "phic", "thc", "work",
+                "qnum", "qden", "qx", "qy", "phi", "fphi", "phic", "thc", "work", "xref",
                 "log_f", "log_th", "log_stage", "log_lam", "log_det", "log_gate")
 
 
@@ -519,7 +540,7 @@ def make_state(*, P, PI, g_sos, m_sos, dm_sos, s0_sos, bp_sos, theta0, n_log):
         np.zeros(n), np.zeros(2 * (nn + 1)),
         np.zeros((nblk, L)), np.zeros((n, 2)), np.zeros((nblk, L)), np.zeros((nblk, n, 2)),
         np.zeros(n), np.zeros(n), np.zeros(n), np.asarray(theta0, dtype=float).copy(),
-        np.zeros(n + nn + 1 + 2 * m + 1),
+        np.zeros(n + nn + 1 + 2 * m + 1), np.zeros(n),
         np.zeros((n_log, n)), np.zeros((n_log, n)), np.zeros(n_log), np.zeros(n_log),
         np.zeros(n_log), np.zeros(n_log),
     )
@@ -527,14 +548,19 @@ def make_state(*, P, PI, g_sos, m_sos, dm_sos, s0_sos, bp_sos, theta0, n_log):
 
 # ----------------------------------------------------------------------------------------------
 # fallback nominal inverse (used only when benchmark.inverse is not available)
-def ls_inverse_sos(b, a, fs: float, m: int, band_hz=(40.0, 110.0), taps: int = 24,
-                   w_out: float = 0.05, r_stable: float = 0.999):
-    """A stable nominal inverse ``M`` with ``M G ~ z^-m`` in ``band_hz`` (least squares).
+def ls_inverse_sos(b, a, fs: float, m: int, band_hz=(45.0, 100.0), taps: int = 24,
+                   w_out: float = 0.02, r_stable: float = 1.0, r_max: float = 0.99):
+    """A stable nominal inverse ``M`` with ``M G ~ z^-m`` in ``band_hz`` (fallback design).
 
-    ``G = z^-d k B_s B_u / A`` with ``B_s`` the zeros inside radius ``r_stable`` and
-    ``B_u`` the others; ``M = A F / (k B_s)`` so that ``M G = z^-d F B_u`` and the FIR
-    ``F`` (``taps`` coefficients) minimises ``|F B_u - z^-(m-d)|^2`` in band plus
-    ``w_out^2 |F B_u|^2`` outside. Returns ``(sos, delay)`` of ``M``.
+    ``G = z^-d k B_s B_u B_1 / A`` with ``B_s`` the zeros inside the unit circle, ``B_u``
+    those outside and ``B_1`` those at z = 1. The zeros outside are reflected
+    (``B_u = c B_r AP``, ``B_r`` with the mirrored roots, ``|AP| = 1``), the zeros at z = 1
+    are not inverted, and a short FIR ``F`` corrects what is left:
+    ``M = A F / (k c B_s B_r)`` gives ``M G = z^-d F B_1 AP``, and ``F`` (``taps``
+    coefficients) minimises ``|F B_1 AP - z^-(m-d)|^2`` in band plus ``w_out^2 |F B_1 AP|^2``
+    outside. Poles of ``M`` are kept inside radius ``r_max`` (a lightly damped anti-resonance
+    is inverted only partly: less gain of ``M`` where the model is least reliable).
+    Returns ``(sos, delay)`` of ``M``.
     """
     from scipy import signal
 
@@ -545,25 +571,41 @@ def ls_inverse_sos(b, a, fs: float, m: int, band_hz=(40.0, 110.0), taps: int = 2
     bt = np.trim_zeros(b[d:], "b")
     k = bt[0]
     zeros = np.roots(bt) if bt.size > 1 else np.zeros(0)
-    stable = zeros[np.abs(zeros) < r_stable]
-    unstable = zeros[np.abs(zeros) >= r_stable]
-    bu = np.real(np.poly(unstable)) if unstable.size else np.array([1.0])
-    f = np.linspace(0.0, fs / 2, 2001)
-    wv = 2 * np.pi * f / fs
-    zi = np.exp(-1j * wv)
-    bu_f = np.polyval(bu[::-1], zi)
+    at_one = np.abs(zeros - 1.0) < 1e-4
+    outside = (np.abs(zeros) >= r_stable) & ~at_one
+    inside = ~outside & ~at_one
+    refl = 1.0 / np.conj(zeros[outside])
+    c = float(np.real(np.prod(-zeros[outside]))) if outside.any() else 1.0
+    f = np.linspace(0.0, fs / 2, 4001)
+    zi = np.exp(-2j * np.pi * f / fs)
+
+    def poly_at(roots):
+        h = np.ones_like(zi)
+        for r in roots:
+            h = h * (1.0 - r * zi)
+        return h
+
+    # B_u(z^-1) = prod(1 - z_i z^-1) = c * prod(1 - refl_i z^-1) * AP, |AP| = 1
+    clip = np.where(np.abs(refl) > r_max, refl * r_max / np.abs(refl), refl)
+    ap = poly_at(zeros[outside]) / (c * poly_at(clip))
+    ins = zeros[inside]
+    ins_c = np.where(np.abs(ins) > r_max, ins * r_max / np.abs(ins), ins)
+    ap = ap * poly_at(ins) / poly_at(ins_c)
+    plant_part = poly_at(zeros[at_one]) * ap
     inband = (f >= band_hz[0]) & (f <= band_hz[1])
     weight = np.where(inband, 1.0, w_out)
     target = np.where(inband, zi ** max(m - d, 0), 0.0)
-    basis = zi[:, None] ** np.arange(taps)[None, :] * bu_f[:, None]
-    A_ls = np.vstack([(weight[:, None] * basis).real, (weight[:, None] * basis).imag])
+    basis = zi[:, None] ** np.arange(taps)[None, :] * plant_part[:, None]
+    wb = weight[:, None] * basis
+    A_ls = np.vstack([wb.real, wb.imag])
     rhs = np.concatenate([(weight * target).real, (weight * target).imag])
-    ridge = 1e-6
-    F = np.linalg.solve(A_ls.T @ A_ls + ridge * np.eye(taps), A_ls.T @ rhs)
-    num = np.convolve(a, F) / k
-    den = np.real(np.poly(stable)) if stable.size else np.array([1.0])
-    zf = np.roots(np.trim_zeros(num, "b")) if np.count_nonzero(num) > 1 else np.zeros(0)
-    lead = np.flatnonzero(np.abs(num) > 0)[0]
+    F = np.linalg.solve(A_ls.T @ A_ls + 1e-8 * np.eye(taps), A_ls.T @ rhs)
+    num = np.convolve(a, F) / (k * c)
+    mpoles = np.concatenate([zeros[inside], refl])
+    big = np.abs(mpoles) > r_max
+    mpoles[big] *= r_max / np.abs(mpoles[big])
+    den = np.atleast_1d(np.real(np.poly(mpoles)))
+    lead = int(np.flatnonzero(np.abs(num) > 0)[0])
     num_t = np.trim_zeros(num, "b")[lead:]
     zf = np.roots(num_t) if num_t.size > 1 else np.zeros(0)
     pz = np.roots(den) if den.size > 1 else np.zeros(0)
@@ -571,4 +613,4 @@ def ls_inverse_sos(b, a, fs: float, m: int, band_hz=(40.0, 110.0), taps: int = 2
     zf = np.concatenate([zf, np.zeros(nmax - zf.size)])
     pz = np.concatenate([pz, np.zeros(nmax - pz.size)])
     sos = signal.zpk2sos(zf, pz, num_t[0] / den[0], pairing="nearest")
-    return np.ascontiguousarray(sos), int(lead)
+    return np.ascontiguousarray(sos), lead

@@ -125,7 +125,7 @@ class ANBDOBase(KernelAlgorithm):
     defaults: dict[str, Any] = {
         "n": 1,                    # number of tones
         "m": 2,                    # delay compensated by Q (plant delay of the inverse)
-        "alpha": 0.9,              # Q-filter damping
+        "alpha": 0.93,             # Q-filter damping
         "q0_blocks": 1,            # Q0 blocks (multi-Q)
         "q_gain": 1.0,             # static gain ahead of Q
         "q_update": 1,             # recompute Q every q_update samples
@@ -138,12 +138,14 @@ class ANBDOBase(KernelAlgorithm):
         "lambda_low": 0.92,        # rule (ii): value after a restart
         "lambda_bar": 0.9995,      # steady-state value (rule iii: < 1)
         "lambda_rate": 0.99,
+        "lambda_oe": 1.0,          # lambda at the start of the OE stage (1: continue)
         "alpha_paa_start": 0.8,    # OE-PAA alpha rises from start to end
         "alpha_paa_end": 0.99,
         "alpha_paa_rate": 0.995,
-        "f0_rls": 1.0,             # initial gains, in units of 1 / E[w^2]
+        "compensator_rate": 0.0,   # OE compensator theta_c -> theta_hat per sample (0: fixed)
+        "f0_rls": 1000.0,            # initial gains, in units of 1 / E[w^2]
         "f0_oe": 0.1,
-        "f_max": 100.0,
+        "f_max": 1e6,
         "prefilter_lo_hz": 50.0,   # band-pass on the adaptation signal (order 0: off)
         "prefilter_hi_hz": 95.0,
         "prefilter_order": 3,
@@ -158,17 +160,45 @@ class ANBDOBase(KernelAlgorithm):
         "gate_delay_s": 0.02,      # gate opens this long after detection ...
         "gate_ramp_s": 0.05,       # ... over this ramp
         "rls_min_s": 0.1,          # two-stage switching
-        "rls_max_s": 0.5,
-        "switch_thr": 0.05,
-        "restart_thr": 0.3,
+        "rls_max_s": 1.5,
+        "switch_thr": 0.5,         # ... when E[e^2]/E[w^2] < switch_thr
+        "switch_tol_hz": 0.3,      # ... and the tones moved less than this (vs a 50 ms mean)
+        "restart_thr": 0.3,        # restart when E[e^2]/E[w^2] > restart_thr ...
+        "restart_jump": 4.0,       # ... and E[e^2] jumped above restart_jump x its slow mean
+        "tau_slow_s": 0.05,        # mean of the tones for the switch test
+        "tau_jump_s": 0.5,         # slow error reference of the restart test
         "holdoff_s": 0.2,
         "inverse": "hinf",         # 'hinf' (benchmark.inverse) or 'ls'
         "inverse_file": "",        # optional .mat with numINVP/denINVP
         "inverse_dc_leak": 0.01,   # poles of a file inverse at z ~ 1 moved to 1 - leak
     }
 
+    # Defaults that depend on the number of tones: a parameter not given explicitly
+    # takes its value from here (narrower Q passbands and a sharper prefilter for more
+    # tones, whose closer notches need a more robust loop and a less biased RLS start).
+    n_defaults: dict[int, dict[str, Any]] = {
+        1: {},
+        2: {"alpha": 0.96, "prefilter_order": 8, "lambda_bar": 0.999, "f0_oe": 1000.0,
+            "alpha_paa_start": 0.9},
+        3: {"alpha": 0.97, "prefilter_order": 8, "lambda_bar": 0.999, "f0_oe": 1000.0,
+            "alpha_paa_start": 0.9},
+    }
+
+    def __init__(self, **params: Any):
+        self.given = frozenset(params)
+        super().__init__(**params)
+
+    @property
+    def effective(self) -> dict[str, Any]:
+        """Parameters in use: explicit ones, else the n-dependent defaults, else ``defaults``."""
+        out = dict(self.params)
+        for key, value in self.n_defaults.get(int(out["n"]), {}).items():
+            if key not in self.given:
+                out[key] = value
+        return out
+
     def validate(self) -> None:
-        p = self.params
+        p = self.effective
         where = f"algorithm {self.name}"
         if p["n"] not in (1, 2, 3):
             raise ConfigError(where, "n", f"1, 2 or 3 tones, got {p['n']}")
@@ -193,7 +223,7 @@ class ANBDOBase(KernelAlgorithm):
 
     # ------------------------------------------------------------------------------------------
     def build(self, context: LoopContext):
-        p = self.params
+        p = self.effective
         fs = float(context.fs)
         n, m = int(p["n"]), int(p["m"])
         nom = context.nominal
@@ -242,6 +272,13 @@ class ANBDOBase(KernelAlgorithm):
         P[K.P_RESTART_THR] = p["restart_thr"]
         P[K.P_GATE_STEP] = 1.0 / samples("gate_ramp_s")
         P[K.P_FS] = fs
+        P[K.P_C_SLOW] = 1.0 - math.exp(-1.0 / (p["tau_slow_s"] * fs))
+        w_mid = 2.0 * math.pi * 72.5 / fs
+        P[K.P_X_TOL] = 2.0 * math.sin(w_mid) * 2.0 * math.pi * p["switch_tol_hz"] / fs
+        P[K.P_JUMP] = p["restart_jump"]
+        P[K.P_C_COMP] = p["compensator_rate"]
+        P[K.P_LAMBDA_OE] = p["lambda_oe"]
+        P[K.P_C_JREF] = 1.0 - math.exp(-1.0 / (p["tau_jump_s"] * fs))
         PI = np.zeros(K.NP_INT, np.int64)
         PI[K.PI_N] = n
         PI[K.PI_M] = m
@@ -306,7 +343,8 @@ class ANBDODirectQ(ANBDOBase):
     name = "anbdo-directq"
     summary = "adaptive narrow-band DOB, direct-Q design, two-stage RLS/OE PAA"
     design = "direct"
-    defaults = dict(ANBDOBase.defaults, q0_blocks=0, alpha=0.95)
+    defaults = dict(ANBDOBase.defaults, q0_blocks=0, alpha=0.96)
+    n_defaults = {n: dict(v, alpha=0.98) for n, v in ANBDOBase.n_defaults.items() if n > 1}
 
 
 @register_algorithm
