@@ -106,10 +106,12 @@ def _cmd_check(args) -> int:
 
     bad = 0
     for suite in args.suite:
-        violations = check_suite(suite, args.results, args.thresholds)
+        skipped: list = []
+        violations = check_suite(suite, args.results, args.thresholds, skipped)
         for line in violations:
             print(f"VIOLATION {line}")
-        print(f"{suite}: {'ok' if not violations else f'{len(violations)} violation(s)'}")
+        note = f" ({len(skipped)} rule(s) for another plant model skipped)" if skipped else ""
+        print(f"{suite}: {'ok' if not violations else f'{len(violations)} violation(s)'}{note}")
         bad += len(violations)
     return 1 if bad else 0
 

@@ -41,8 +41,15 @@ def test_run_and_check(tmp_path):
     r = cli("run", "level1", "--algorithm", "baseline", "--out", str(tmp_path), "--no-traces")
     assert r.returncode == 0, r.stderr
     assert "step-95" in r.stdout and "summary.csv" in r.stdout and "model: own" in r.stdout
-    ok = cli("check", "level1", "--results", str(tmp_path))
+    baseline_rules = tmp_path / "baseline.toml"
+    baseline_rules.write_text("".join(
+        f'[[rule]]\nsuite = "level1"\nalgorithm = "baseline"\nmetric = "{m}"\nmin = -1e-9\nmax = 1e-9\n'
+        for m in ("ga_db", "da_min_db", "ma_db")))
+    ok = cli("check", "level1", "--results", str(tmp_path), "--thresholds", str(baseline_rules))
     assert ok.returncode == 0 and "level1: ok" in ok.stdout, ok.stdout
+    # the repository's rules also bound algorithms that were not run: a missing result fails
+    missing = cli("check", "level1", "--results", str(tmp_path))
+    assert missing.returncode == 1 and "no matching result row" in missing.stdout
     strict = tmp_path / "strict.toml"
     strict.write_text('[[rule]]\nsuite = "level1"\nalgorithm = "baseline"\nkind = "simple_step"\n'
                       'metric = "ga_db"\nmin = 1.0\n')
