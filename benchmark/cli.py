@@ -6,6 +6,7 @@ Usage::
     python -m benchmark run SUITE [--algorithm NAME ...] [--param [NAME.]KEY=VALUE ...]
                                [--plant NAME] [--plant-data DIR] [--out DIR] [--seed N]
     python -m benchmark check SUITE [--results DIR] [--thresholds FILE]
+    python -m benchmark inverse [--plant NAME] [--plant-data DIR] [--m M] [--order N] [--published FILE]
 
 Errors a user can cause print one line and exit with status 2.
 """
@@ -116,6 +117,27 @@ def _cmd_check(args) -> int:
     return 1 if bad else 0
 
 
+def _cmd_inverse(args) -> int:
+    from .gipsa import load_mat_vector
+    from .inverse import InverseDesign, design_nominal_inverse, format_report, inverse_report
+    from .registry import load_plant
+
+    plant = load_plant(args.plant, args.plant_data)
+    g = plant.nominal
+    print(f"plant {plant.name} (model: {plant.model_source}); M G ~ z^-{args.m}")
+    designs = [design_nominal_inverse(g.b, g.a, plant.fs, m=args.m, order=args.order)]
+    published = Path(args.published) if args.published else None
+    if published is None and args.plant_data:
+        published = Path(args.plant_data) / "hinf_inv_landau_coef.mat"
+    if published is not None and published.is_file():
+        designs.append(InverseDesign.from_tf(load_mat_vector(published, "numINVP"),
+                                             load_mat_vector(published, "denINVP"), plant.fs, args.m,
+                                             label=f"published ({published.name})"))
+    for design in designs:
+        print(format_report(inverse_report(design, g.b, g.a, plant.fs)))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m benchmark``."""
     parser = argparse.ArgumentParser(prog="python -m benchmark", description=__doc__.split("\n")[0])
@@ -138,6 +160,12 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("suite", nargs="+")
     check.add_argument("--results", default="results", metavar="DIR")
     check.add_argument("--thresholds", metavar="FILE")
+    inv = sub.add_parser("inverse", help="design the nominal inverse and report it (against a published one)")
+    inv.add_argument("--plant", default="gipsa-active-suspension")
+    inv.add_argument("--plant-data", metavar="DIR", help="official files (and hinf_inv_landau_coef.mat)")
+    inv.add_argument("--m", type=int, default=2, help="delay matched by M G (samples)")
+    inv.add_argument("--order", type=int, default=None, help="reduced order of the design")
+    inv.add_argument("--published", metavar="FILE", help=".mat file with numINVP/denINVP")
     return parser
 
 
@@ -145,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        return {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check}[args.command](args)
+        commands = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check, "inverse": _cmd_inverse}
+        return commands[args.command](args)
     except BenchmarkError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

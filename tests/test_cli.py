@@ -56,3 +56,11 @@ def test_run_and_check(tmp_path):
     bad = cli("check", "level1", "--results", str(tmp_path), "--thresholds", str(strict))
     assert bad.returncode == 1
     assert bad.stdout.count("VIOLATION") == 10 and "step-95 ga_db = 0" in bad.stdout
+
+
+def test_inverse_report_own_model():
+    r = cli("inverse", "--order", "23")
+    assert r.returncode == 0, r.stderr
+    line = next(l for l in r.stdout.splitlines() if l.startswith("designed:"))
+    err = float(line.split("max|MP - z^-2| = ")[1].split()[0])
+    assert "order 23" in line and err < 0.1
