@@ -4,7 +4,7 @@ Usage::
 
     python -m benchmark list
     python -m benchmark run SUITE [--algorithm NAME ...] [--param [NAME.]KEY=VALUE ...]
-                               [--plant NAME] [--plant-data DIR] [--out DIR] [--seed N]
+                               [--plant NAME] [--plant-data DIR] [--own-model] [--out DIR] [--seed N]
     python -m benchmark check SUITE [--results DIR] [--thresholds FILE]
     python -m benchmark inverse [--plant NAME] [--plant-data DIR] [--m M] [--order N] [--published FILE]
 
@@ -87,7 +87,8 @@ def _cmd_run(args) -> int:
     choices = [AlgorithmChoice(n, typed_params(n, params[n])) for n in names]
     config = RunConfig(seed=args.seed, compiled=not args.interpreted, residual_bound=args.residual_bound,
                        save_traces=not args.no_traces, resume=not args.fresh)
-    frame = run_suite(args.suite, choices, plant=args.plant, plant_data=args.plant_data, out=args.out,
+    frame = run_suite(args.suite, choices, plant=args.plant, plant_data=args.plant_data,
+                      own_model=args.own_model, out=args.out,
                       config=config, progress=print if args.verbose else None)
     cols = [c for c in TERMINAL_COLUMNS if c in frame.columns]
     with pd.option_context("display.max_rows", None, "display.width", 200, "display.max_colwidth", 60):
@@ -149,6 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--param", action="append", metavar="[NAME.]KEY=VALUE", help="algorithm parameter")
     run.add_argument("--plant", default="gipsa-active-suspension")
     run.add_argument("--plant-data", metavar="DIR", help="folder of the official model files")
+    run.add_argument("--own-model", action="store_true",
+                     help="use the project's own plant model even when official files are set")
     run.add_argument("--out", default="results", metavar="DIR")
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--residual-bound", type=float, metavar="Y", help="stop a run when |y| exceeds Y")

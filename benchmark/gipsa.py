@@ -119,7 +119,7 @@ def own_path_model(table: Table, fs: float, name: str) -> DiscreteTF:
     return DiscreteTF.from_sos(sos, fs, delay, name)
 
 
-def build_gipsa(spec: Table, data_dir: str | os.PathLike | None = None) -> Plant:
+def build_gipsa(spec: Table, data_dir: str | os.PathLike | None = None, *, own_model: bool = False) -> Plant:
     """Build the GIPSA plant from its definition, official files when available.
 
     Parameters
@@ -129,6 +129,8 @@ def build_gipsa(spec: Table, data_dir: str | os.PathLike | None = None) -> Plant
     data_dir : path, optional
         Folder of the official files; defaults to the environment variable named in
         ``official.env``. When neither is given, the project's own model is used.
+    own_model : bool
+        Use the project's own model even when official files are available.
 
     Returns
     -------
@@ -144,8 +146,11 @@ def build_gipsa(spec: Table, data_dir: str | os.PathLike | None = None) -> Plant
     baseline = spec.table("baseline")
     baseline.check_keys({"r", "s"})
     controller = DiscreteTF(baseline.numbers("r"), baseline.numbers("s"), fs, "baseline controller")
-    if data_dir is None:
-        data_dir = os.environ.get(official.get("env", str, "ARB_GIPSA_DIR")) or None
+    env = official.get("env", str, "ARB_GIPSA_DIR")
+    if own_model:
+        data_dir = None
+    elif data_dir is None:
+        data_dir = os.environ.get(env) or None
     own = spec.table("own")
     own.check_keys({"noise", "secondary", "primary"})
     if data_dir is not None:

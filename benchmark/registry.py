@@ -91,18 +91,21 @@ def plant_names() -> list[str]:
     return sorted(_plant_files())
 
 
-def _gipsa_builder(spec, data):
+def _gipsa_builder(spec, data, own_model=False):
     from .gipsa import build_gipsa
 
-    return build_gipsa(spec, data)
+    return build_gipsa(spec, data, own_model=own_model)
 
 
 PLANT_BUILDERS = {"gipsa": _gipsa_builder}
-"""Builder name (``[plant].builder`` in a plant file) -> function(spec, data_dir) -> Plant."""
+"""Builder name (``[plant].builder`` in a plant file) -> function(spec, data_dir, own_model=False) -> Plant."""
 
 
-def load_plant(name: str = DEFAULT_PLANT, data_dir_: str | None = None) -> "Plant":
-    """Build the plant ``name``; ``data_dir_`` points at official model files, if any."""
+def load_plant(name: str = DEFAULT_PLANT, data_dir_: str | None = None, *, own_model: bool = False) -> "Plant":
+    """Build the plant ``name``; ``data_dir_`` points at official model files, if any.
+
+    ``own_model=True`` builds the project's own model even when official files are set.
+    """
     files = _plant_files()
     if name not in files:
         raise UnknownNameError("plant", name, files)
@@ -110,7 +113,7 @@ def load_plant(name: str = DEFAULT_PLANT, data_dir_: str | None = None) -> "Plan
     builder = spec.table("plant").get("builder", str)
     if builder not in PLANT_BUILDERS:
         raise spec.table("plant").error("builder", f"one of {', '.join(PLANT_BUILDERS)}, got '{builder}'")
-    return PLANT_BUILDERS[builder](spec, data_dir_)
+    return PLANT_BUILDERS[builder](spec, data_dir_, own_model=own_model)
 
 
 def suite_names() -> list[str]:

@@ -140,7 +140,7 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
 
 
 def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | None = None, *,
-              plant: str | Plant = DEFAULT_PLANT, plant_data: str | None = None,
+              plant: str | Plant = DEFAULT_PLANT, plant_data: str | None = None, own_model: bool = False,
               out: str | Path = "results", config: RunConfig = RunConfig(),
               progress: Callable[[str], None] | None = print):
     """Run every selected algorithm on every test of a suite and write the tables.
@@ -156,6 +156,8 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
     plant_data : str, optional
         Folder of the official model files (otherwise the plant's environment variable,
         otherwise the project's own model).
+    own_model : bool
+        Use the project's own model even when official files are available.
     out : path
         Results root; tables go to ``<out>/<suite>/``.
     config : RunConfig
@@ -168,7 +170,7 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
         The summary table (also written to ``summary.csv`` and ``summary.md``).
     """
     suite = suite if isinstance(suite, Suite) else load_suite(suite)
-    plant = plant if isinstance(plant, Plant) else load_plant(plant, plant_data)
+    plant = plant if isinstance(plant, Plant) else load_plant(plant, plant_data, own_model=own_model)
     suite.validate_for(plant.fs)
     choices = [a if isinstance(a, AlgorithmChoice) else AlgorithmChoice(a)
                for a in (algorithms or algorithm_names())]

@@ -26,7 +26,7 @@ from helpers import short_suite
 from benchmark.registry import load_plant, algorithm_class
 from benchmark.scenarios import disturbance
 from benchmark.simulate import external_output, simulate
-plant = load_plant()
+plant = load_plant(own_model=True)
 test = short_suite(int(sys.argv[2])).tests[0]
 p, _ = disturbance(test, plant.fs)
 y_ext = external_output(plant, p, plant.noise.sample(p.size, 0, test.test_id))[:2400]
@@ -45,7 +45,7 @@ def test_sos_step_matches_scipy():
 
 
 @pytest.mark.parametrize("name", KERNEL_ALGORITHMS)
-def test_compiled_equals_jit_disabled(name, tmp_path, monkeypatch):
+def test_compiled_equals_jit_disabled(name, tmp_path):
     n_tones = 2
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     env.pop("ARB_GIPSA_DIR", None)
@@ -57,8 +57,7 @@ def test_compiled_equals_jit_disabled(name, tmp_path, monkeypatch):
     from benchmark.scenarios import disturbance
     from benchmark.simulate import external_output
 
-    monkeypatch.delenv("ARB_GIPSA_DIR", raising=False)  # the worker runs the own model too
-    plant = load_plant()
+    plant = load_plant(own_model=True)  # as the worker
     test = short_suite(n_tones).tests[0]
     p, _ = disturbance(test, plant.fs)
     y_ext = external_output(plant, p, plant.noise.sample(p.size, 0, test.test_id))[:2400]

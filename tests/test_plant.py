@@ -18,7 +18,7 @@ W_DB = np.array([-18.10, -18.02, -17.98, -17.94, -17.89, -17.83, -17.82, -18.00,
 
 @pytest.fixture(scope="module")
 def own():
-    return build_gipsa(read_toml(SPEC), None)
+    return build_gipsa(read_toml(SPEC), None, own_model=True)
 
 
 def test_own_model_structure(own):

@@ -120,7 +120,7 @@ def test_cli_bad_plant_file_exits_2(tmp_path):
 
 
 def test_same_seed_same_arrays(tmp_path):
-    plant = load_plant()
+    plant = load_plant(own_model=True)  # generated noise: the seed reaches it
     for out in ("a", "b"):
         run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path / out, progress=None,
                   config=RunConfig(seed=11))
