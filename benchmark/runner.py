@@ -201,7 +201,8 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
                 try:
                     old = json.loads(row_path.read_text())
                     if old.get("spec_key") == key and (not config.save_traces or trace_path.is_file()):
-                        load_trace(trace_path) if config.save_traces else None
+                        if config.save_traces:
+                            load_trace(trace_path)  # raises if the trace is unreadable: recompute
                         rows.append({k: (np.nan if v is None else v) for k, v in old.items()})
                         continue
                 except (ValueError, OSError, KeyError):
