@@ -153,3 +153,31 @@ def test_oe_stage_removes_the_rls_bias(gipsa_dir):
     for r in rows:
         assert abs(r["two-stage_err_hz"]) < 0.02
         assert abs(r["two-stage_err_hz"]) < abs(r["rls_err_hz"])
+
+
+def _chirp(f0, f1, n, k0, k1, amp=0.01):
+    """Tone at f0 until k0, linear sweep to f1 at k1, then f1 (phase-continuous)."""
+    k = np.arange(n)
+    f = np.where(k < k0, f0, np.where(k < k1, f0 + (f1 - f0) * (k - k0) / (k1 - k0), f1))
+    return np.where(k >= 800, amp * np.sin(2 * np.pi * np.cumsum(f) / FS), 0.0)   # on at 1 s
+
+
+def test_rule_iii_tracks_a_chirp_and_settles():
+    """Moving tone: tracking mode (lambda_track) while it moves, lambda_bar after it stops."""
+    plant = synthetic_plant(_White(1e-4))
+    n = 6400
+    y_ext = external_output(plant, _chirp(60.0, 80.0, n, 1600, 3600), plant.noise.sample(n, 4, "x"))
+    res = {}
+    for on in (0.15, 0.0):
+        alg = make_algorithm("anbdo-multiq", inverse="ls", track_on_s=on)
+        r = simulate(plant, alg, y_ext)
+        res[on] = (r, alg.info())
+    r, inf = res[0.15]
+    sweep = slice(2400, 3600)
+    assert inf["tracking"][2500:3500].all() and inf["n_tracking"] >= 1
+    assert np.allclose(inf["lambda"][2500:3500], 0.98)
+    assert inf["tracking"][-400:].sum() == 0 and inf["stage"][-1] == 2     # settled: OE again
+    assert abs(inf["final_freq_hz"][0] - 80.0) < 0.05
+    ms_track = np.mean(r.y[sweep] ** 2)
+    ms_fixed = np.mean(res[0.0][0].y[sweep] ** 2)
+    assert ms_track < 0.2 * ms_fixed

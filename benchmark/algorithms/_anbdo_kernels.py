@@ -56,14 +56,20 @@ P_JUMP = 25            # restart needs E[e^2] > jump * slow E[e^2]
 P_C_JREF = 26          # EMA coefficient of the slow error reference
 P_C_COMP = 27          # the OE compensator theta_c follows theta_hat at this rate (0: fixed)
 P_LAMBDA_OE = 28       # forgetting factor at the start of the OE stage (at most)
-NP_FLOAT = 29
+P_LAMBDA_TRACK = 29    # rule (iii): forgetting factor while the tones move continuously
+P_VEL_ON = 30          # tracking on: |d f_hat / dt| above this (Hz/s) ...
+P_VEL_OFF = 31         # tracking off: |d f_hat / dt| below this (Hz/s) ...
+P_C_VEL = 32           # EMA coefficient of the drift rate of the estimates
+P_LEAD = 33            # while tracking, Q is built at f_hat + lead * d f_hat/dt (lead in s)
+P_C_VEL_OFF = 34       # EMA coefficient of the slower drift rate of the tracking-off test
+NP_FLOAT = 35
 
 # indices of the int parameter array PI
 PI_N = 0               # number of tones
 PI_M = 1               # delay compensated by Q
 PI_DESIGN = 2          # 0 multi-Q, 1 direct-Q, 2 FIR
 PI_NBLK = 3            # number of Q blocks
-PI_Q0 = 4              # number of Q0 blocks (multi-Q)
+PI_Q0 = 4              # number of Q0 blocks (multi-Q); FIR: zeros of Q at z = -1
 PI_PAA = 5             # 0 RLS only, 1 OE only, 2 two-stage
 PI_ADAPT = 6           # 1 adapt, 0 frozen at the initial estimate
 PI_WARM = 7            # samples before detection may start
@@ -75,7 +81,10 @@ PI_HOLDOFF = 12        # samples after a (re)start before the restart test
 PI_Q_UPDATE = 13       # recompute Q every q_update samples
 PI_DETECT = 14         # 1 detect, 0 always on (known onset not used: on from sample warm)
 PI_NLOG = 15           # length of the logs
-NP_INT = 16
+PI_TRACK_ON = 16       # ... for this many samples (tracking on)
+PI_TRACK_OFF = 17      # ... for this many samples (tracking off)
+PI_PERSIST = 18        # OE: restart when E[e^2]/E[w^2] > restart_thr this long (0: off)
+NP_INT = 19
 
 # indices of the float scalar state S
 S_EW = 0               # fast energy of w (detection)
@@ -101,7 +110,11 @@ SI_N_SWITCH = 7        # number of RLS -> OE switches
 SI_N_DETECT = 8        # number of detections
 SI_N_PROJ = 9          # number of projections
 SI_Q_CNT = 10          # samples since the last Q update
-NS_INT = 11
+SI_TRACK = 11          # 1 while the tones are tracked (rule iii)
+SI_TRACK_CNT = 12      # samples the tracking on/off condition has held
+SI_PERSIST_CNT = 13    # samples the OE error ratio has stayed above restart_thr
+SI_N_TRACK = 14        # number of tracking episodes
+NS_INT = 15
 
 DESIGNS = {"multi": 0, "direct": 1, "fir": 2}
 PAAS = {"rls": 0, "oe": 1, "two-stage": 2}
@@ -147,8 +160,13 @@ def _roots_x(theta, n, x):
         arg = 3.0 * q / (p * r)          # = (3q / 2p) sqrt(-3/p)
         arg = min(1.0, max(-1.0, arg))
         phi = math.acos(arg) / 3.0
-        for i in range(3):
-            x[i] = r * math.cos(phi - 2.0 * math.pi * i / 3.0) + shift
+        # cos(phi - 2 pi i / 3) from one cos and one sin (phi in [0, pi/3])
+        cp = math.cos(phi)
+        sp = math.sqrt(max(0.0, 1.0 - cp * cp))
+        h = 0.8660254037844386 * sp         # sin(2 pi / 3) sin(phi)
+        x[0] = r * cp + shift
+        x[1] = r * (-0.5 * cp + h) + shift
+        x[2] = r * (-0.5 * cp - h) + shift
         return 1
     if p == 0.0 and q == 0.0:
         x[0] = shift
@@ -254,14 +272,86 @@ def _q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work):
         for i in range(1, min(j, deg) + 1):
             acc -= apoly[i] * kk[j - i]
         kk[j] = acc
+    klen = m
+    qlen = deg
+    if design == 2 and nq0 > 0:
+        # FIR with nz = nq0 zeros of Q at z = -1 (low-pass Q): K = K0 + z^-m R, R of
+        # degree nz - 1, so that 1 - K A = z^-m Q still holds and d^j/dv^j (1 - K A) = 0
+        # at v = z^-1 = -1 for j < nz (a small linear system per update).
+        nz = nq0
+        kk = work[n + deg + 1 + m:n + deg + 1 + 2 * m + nz]
+        mx = work[n + deg + 1 + 2 * m + nz:n + deg + 1 + 2 * m + nz + nz * nz]
+        rhs = work[n + deg + 1 + 2 * m + nz + nz * nz:n + deg + 1 + 2 * m + 2 * nz + nz * nz]
+        for d in range(nz):
+            acc = 1.0 if d == 0 else 0.0
+            for j in range(d, m + deg):
+                c = 0.0
+                for i in range(m):
+                    if 0 <= j - i <= deg:
+                        c += kk[i] * apoly[j - i]
+                acc -= c * _dfact(j, d)
+            rhs[d] = acc
+            for r in range(nz):
+                acc = 0.0
+                for i in range(deg + 1):
+                    j = m + r + i
+                    if j >= d:
+                        acc += apoly[i] * _dfact(j, d)
+                mx[d * nz + r] = acc
+        _solve_small(mx, rhs, nz)
+        for r in range(nz):
+            kk[m + r] = rhs[r]
+        klen = m + nz
+        qlen = deg + nz
     # B = (T - K A) shifted by m
-    for j in range(deg):
+    for j in range(qlen):
         idx = j + m
         acc = tgt[idx] if idx <= deg else 0.0
-        for i in range(m):
+        for i in range(klen):
             if 0 <= idx - i <= deg:
                 acc -= kk[i] * apoly[idx - i]
         qnum[0, j] = acc
+
+
+@numba.njit(cache=True)
+def _dfact(j, d):
+    """d-th derivative of v^j at v = -1: j (j-1) ... (j-d+1) (-1)^(j-d)."""
+    f = 1.0
+    for t in range(d):
+        f *= j - t
+    return f if (j - d) % 2 == 0 else -f
+
+
+@numba.njit(cache=True)
+def _solve_small(a, b, nz):
+    """Solve the nz x nz system ``a`` (row-major, flat) x = b in place (partial pivoting)."""
+    for c in range(nz):
+        piv = c
+        for r in range(c + 1, nz):
+            if abs(a[r * nz + c]) > abs(a[piv * nz + c]):
+                piv = r
+        if piv != c:
+            for j in range(nz):
+                t = a[c * nz + j]
+                a[c * nz + j] = a[piv * nz + j]
+                a[piv * nz + j] = t
+            t = b[c]
+            b[c] = b[piv]
+            b[piv] = t
+        dia = a[c * nz + c]
+        if dia == 0.0:
+            dia = 1e-300
+        for r in range(c + 1, nz):
+            f = a[r * nz + c] / dia
+            for j in range(c, nz):
+                a[r * nz + j] -= f * a[c * nz + j]
+            b[r] -= f * b[c]
+    for c in range(nz - 1, -1, -1):
+        acc = b[c]
+        for j in range(c + 1, nz):
+            acc -= a[c * nz + j] * b[j]
+        dia = a[c * nz + c]
+        b[c] = acc / (dia if dia != 0.0 else 1e-300)
 
 
 @numba.njit(cache=True)
@@ -293,7 +383,12 @@ def anbdo_step(state, y, u_prev):
     """One sample of the adaptive NBDO: returns the contribution ``a(k) = -c(k)``."""
     (P, PI, S, SI, g_sos, g_st, m_sos, m_st, dm_sos, dm_st, s0_sos, s0_st, bp_sos, bp_st,
      theta, F, wh, eh, x, apoly, qnum, qden, qx, qy, phi, fphi, phic, thc, work, xref,
-     log_f, log_th, log_stage, log_lam, log_det, log_gate) = state
+     aux, log_f, log_th, log_stage, log_lam, log_det, log_gate, log_trk) = state
+    vel = aux[0]        # drift rate of the estimates (Hz/s), fast EMA
+    vslow = aux[1]      # ... slow EMA (tracking-off test)
+    fcur = aux[2]       # current estimates (Hz)
+    xq = aux[3]         # tones of Q while tracking (with lead)
+    apw = aux[4]        # powers of the OE alpha
     n = PI[PI_N]
     nn = 2 * n
     k = SI[SI_K]
@@ -355,10 +450,18 @@ def anbdo_step(state, y, u_prev):
         S[S_EW2] = S[S_EW]
         for i in range(n):
             xref[i] = x[i]
+            vel[i] = 0.0
+            vslow[i] = 0.0
+        SI[SI_TRACK] = 0
+        SI[SI_TRACK_CNT] = 0
+        SI[SI_PERSIST_CNT] = 0
 
     # --- parameter adaptation ----------------------------------------------------------------
     alpha = S[S_ALPHA_PAA]
     stage = SI[SI_STAGE]
+    apw[0] = 1.0
+    for i in range(1, nn + 1):
+        apw[i] = apw[i - 1] * alpha
     if det == 1 and PI[PI_ADAPT] == 1 and stage > 0:
         lam = S[S_LAMBDA]
         if stage == 1:      # RLS on A(q^-1) w, eqs. (24)-(26)
@@ -369,15 +472,13 @@ def anbdo_step(state, y, u_prev):
             for i in range(n):
                 eps -= phi[i] * theta[i]
         else:               # output-error PAA with fixed compensator, eqs. (27)-(29)
-            pa = 1.0
             for i in range(1, n):
-                pa *= alpha
-                phi[i - 1] = wh[i] + wh[nn - i] - pa * eh[i] - alpha ** (nn - i) * eh[nn - i]
-                phic[i - 1] = pa * eh[i] + alpha ** (nn - i) * eh[nn - i]
-            an = alpha ** n
+                phic[i - 1] = apw[i] * eh[i] + apw[nn - i] * eh[nn - i]
+                phi[i - 1] = wh[i] + wh[nn - i] - phic[i - 1]
+            an = apw[n]
             phi[n - 1] = wh[n] - an * eh[n]
             phic[n - 1] = an * eh[n]
-            a2n = alpha ** nn
+            a2n = apw[nn]
             eo = wh[0] + wh[nn] - a2n * eh[nn]
             for i in range(n):
                 eo += phi[i] * theta[i]
@@ -407,23 +508,34 @@ def anbdo_step(state, y, u_prev):
                     F[i, j] *= sc
                     F[j, i] *= sc
         SI[SI_N_PROJ] += _project(theta, n, x, P[P_X_LO], P[P_X_HI], apoly)
-        S[S_LAMBDA] = P[P_LAMBDA_BAR] - P[P_LAMBDA_RATE] * (P[P_LAMBDA_BAR] - lam)
+        lam_t = P[P_LAMBDA_TRACK] if SI[SI_TRACK] == 1 else P[P_LAMBDA_BAR]
+        S[S_LAMBDA] = lam_t - P[P_LAMBDA_RATE] * (lam_t - lam)
+        # drift rate of the estimates (Hz/s), for rule (iii)
+        to_hz = P[P_FS] / (2.0 * math.pi)
+        for i in range(n):
+            fi = math.acos(min(2.0, max(-2.0, x[i])) / 2.0) * to_hz
+            vel[i] += P[P_C_VEL] * ((fi - fcur[i]) * P[P_FS] - vel[i])
+            vslow[i] += P[P_C_VEL_OFF] * (vel[i] - vslow[i])
+            fcur[i] = fi
         if stage == 2:
             S[S_ALPHA_PAA] = P[P_ALPHA_PAA1] - P[P_ALPHA_RATE] * (P[P_ALPHA_PAA1] - alpha)
             for i in range(n):
                 thc[i] += P[P_C_COMP] * (theta[i] - thc[i])
         SI[SI_T_STAGE] += 1
-    elif k == 0:
-        _project(theta, n, x, P[P_X_LO], P[P_X_HI], apoly)
+    else:
+        if k == 0:
+            _project(theta, n, x, P[P_X_LO], P[P_X_HI], apoly)
+        to_hz = P[P_FS] / (2.0 * math.pi)
+        for i in range(n):
+            fcur[i] = math.acos(min(2.0, max(-2.0, x[i])) / 2.0) * to_hz
+            vel[i] = 0.0
+            vslow[i] = 0.0
 
     # --- a posteriori OE-form error e = A(theta)/A(theta, alpha) w (monitor and OE history) ----
-    a2n = alpha ** nn
-    e = wh[0] + wh[nn] - a2n * eh[nn]
-    pa = 1.0
+    e = wh[0] + wh[nn] - apw[nn] * eh[nn]
     for i in range(1, n):
-        pa *= alpha
-        e += theta[i - 1] * (wh[i] + wh[nn - i] - pa * eh[i] - alpha ** (nn - i) * eh[nn - i])
-    e += theta[n - 1] * (wh[n] - alpha ** n * eh[n])
+        e += theta[i - 1] * (wh[i] + wh[nn - i] - apw[i] * eh[i] - apw[nn - i] * eh[nn - i])
+    e += theta[n - 1] * (wh[n] - apw[n] * eh[n])
     for j in range(nn, 1, -1):
         eh[j] = eh[j - 1]
     eh[1] = e
@@ -435,12 +547,59 @@ def anbdo_step(state, y, u_prev):
         dev = max(dev, abs(x[i] - xref[i]))
 
     # --- switching and restart -----------------------------------------------------------------
+    vmax = 0.0
+    vsmax = 0.0
+    for i in range(n):
+        vmax = max(vmax, abs(vel[i]))
+        vsmax = max(vsmax, abs(vslow[i]))
+    if det == 1 and PI[PI_ADAPT] == 1 and SI[SI_STAGE] > 0 and PI[PI_TRACK_ON] > 0:
+        # rule (iii): the estimates drift steadily -> tracking (RLS, lambda_track < 1)
+        stage = SI[SI_STAGE]
+        if SI[SI_TRACK] == 0:
+            if SI[SI_T_STAGE] >= PI[PI_HOLDOFF] and vmax > P[P_VEL_ON]:
+                SI[SI_TRACK_CNT] += 1
+            else:
+                SI[SI_TRACK_CNT] = 0
+            if SI[SI_TRACK_CNT] >= PI[PI_TRACK_ON]:
+                SI[SI_TRACK] = 1
+                SI[SI_TRACK_CNT] = 0
+                SI[SI_N_TRACK] += 1
+                S[S_LAMBDA] = min(S[S_LAMBDA], P[P_LAMBDA_TRACK])
+                if stage == 2 and PI[PI_PAA] == 2:
+                    SI[SI_STAGE] = 1
+                    SI[SI_T_STAGE] = 0
+                    S[S_ALPHA_PAA] = P[P_ALPHA_PAA0]
+                    f0 = P[P_F0_RLS] / max(S[S_EW2], 1e-300)
+                    F[:, :] = 0.0
+                    for i in range(n):
+                        F[i, i] = f0
+        else:
+            if vsmax < P[P_VEL_OFF]:
+                SI[SI_TRACK_CNT] += 1
+            else:
+                SI[SI_TRACK_CNT] = 0
+            if SI[SI_TRACK_CNT] >= PI[PI_TRACK_OFF]:
+                SI[SI_TRACK] = 0
+                SI[SI_TRACK_CNT] = 0
+    elif det == 0:
+        SI[SI_TRACK] = 0
+        SI[SI_TRACK_CNT] = 0
+    tracking = SI[SI_TRACK]
+    stage = SI[SI_STAGE]
     if det == 1 and PI[PI_ADAPT] == 1 and PI[PI_PAA] == 2:
         ratio = S[S_EE] / max(S[S_EW2], 1e-300)
         ts = SI[SI_T_STAGE]
         converged = ratio < P[P_SWITCH_THR] and dev < P[P_X_TOL]
         jump = ratio > P[P_RESTART_THR] and S[S_EE] > P[P_JUMP] * S[S_EE_SLOW]
-        if stage == 1 and ts >= PI[PI_RLS_MIN] and (converged or ts >= PI[PI_RLS_MAX]):
+        if stage == 2 and ratio > P[P_RESTART_THR]:
+            SI[SI_PERSIST_CNT] += 1
+        else:
+            SI[SI_PERSIST_CNT] = 0
+        if PI[PI_PERSIST] > 0 and SI[SI_PERSIST_CNT] >= PI[PI_PERSIST]:
+            jump = True     # a persistent prediction error (not a step): restart too
+        if tracking == 1:
+            pass            # stay in RLS while the tones move
+        elif stage == 1 and ts >= PI[PI_RLS_MIN] and (converged or ts >= PI[PI_RLS_MAX]):
             SI[SI_STAGE] = 2
             SI[SI_T_STAGE] = 0
             SI[SI_N_SWITCH] += 1
@@ -455,6 +614,7 @@ def anbdo_step(state, y, u_prev):
             SI[SI_STAGE] = 1
             SI[SI_T_STAGE] = 0
             SI[SI_N_RESTART] += 1
+            SI[SI_PERSIST_CNT] = 0
             S[S_LAMBDA] = P[P_LAMBDA_LOW]
             S[S_ALPHA_PAA] = P[P_ALPHA_PAA0]
             f0 = P[P_F0_RLS] / max(S[S_EW2], 1e-300)
@@ -470,7 +630,15 @@ def anbdo_step(state, y, u_prev):
     SI[SI_Q_CNT] += 1
     if SI[SI_Q_CNT] >= PI[PI_Q_UPDATE] or k == 0:
         SI[SI_Q_CNT] = 0
-        _q_coefficients(x, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], apoly, qnum, qden, work)
+        if tracking == 1 and P[P_LEAD] != 0.0:
+            w_per_hz = 2.0 * math.pi / P[P_FS]
+            for i in range(n):
+                xq[i] = 2.0 * math.cos((fcur[i] + P[P_LEAD] * vel[i]) * w_per_hz)
+            _q_coefficients(xq, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], apoly, qnum, qden,
+                            work)
+        else:
+            _q_coefficients(x, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], apoly, qnum, qden,
+                            work)
     if det == 1:
         SI[SI_T_DET] += 1
         if SI[SI_T_DET] > PI[PI_GATE_DELAY]:
@@ -484,14 +652,15 @@ def anbdo_step(state, y, u_prev):
 
     # --- logs ---------------------------------------------------------------------------------
     if k < PI[PI_NLOG]:
-        to_hz = P[P_FS] / (2.0 * math.pi)
         for i in range(n):
-            log_f[k, i] = math.acos(min(2.0, max(-2.0, x[i])) / 2.0) * to_hz
+            log_f[k, i] = fcur[i]
             log_th[k, i] = theta[i]
         log_stage[k] = SI[SI_STAGE]
         log_lam[k] = S[S_LAMBDA]
         log_det[k] = det
         log_gate[k] = S[S_GATE]
+        log_trk[k, 0] = tracking
+        log_trk[k, 1] = vmax
     SI[SI_K] = k + 1
     return a
 
@@ -499,7 +668,7 @@ def anbdo_step(state, y, u_prev):
 STATE_FIELDS = ("P", "PI", "S", "SI", "g_sos", "g_st", "m_sos", "m_st", "dm_sos", "dm_st",
                 "s0_sos", "s0_st", "bp_sos", "bp_st", "theta", "F", "wh", "eh", "x", "apoly",
                 "qnum", "qden", "qx", "qy", "phi", "fphi", "phic", "thc", "work", "xref",
-                "log_f", "log_th", "log_stage", "log_lam", "log_det", "log_gate")
+                "aux", "log_f", "log_th", "log_stage", "log_lam", "log_det", "log_gate", "log_trk")
 
 
 def delay_rows(d: int) -> np.ndarray:
@@ -531,7 +700,8 @@ def make_state(*, P, PI, g_sos, m_sos, dm_sos, s0_sos, bp_sos, theta0, n_log):
     def st(sos):
         return np.zeros((sos.shape[0], 2))
 
-    L = nn + 1
+    nz = int(PI[PI_Q0]) if int(PI[PI_DESIGN]) == 2 else 0   # FIR: zeros of Q at z = -1
+    L = nn + 1 + nz
     return (
         np.asarray(P, dtype=float).copy(), np.asarray(PI, dtype=np.int64).copy(),
         np.zeros(NS_FLOAT), np.zeros(NS_INT, np.int64),
@@ -540,9 +710,10 @@ def make_state(*, P, PI, g_sos, m_sos, dm_sos, s0_sos, bp_sos, theta0, n_log):
         np.zeros(n), np.zeros(2 * (nn + 1)),
         np.zeros((nblk, L)), np.zeros((n, 2)), np.zeros((nblk, L)), np.zeros((nblk, n, 2)),
         np.zeros(n), np.zeros(n), np.zeros(n), np.asarray(theta0, dtype=float).copy(),
-        np.zeros(n + nn + 1 + 2 * m + 1), np.zeros(n),
+        np.zeros(n + nn + 1 + 2 * m + 1 + 2 * nz + nz * nz), np.zeros(n),
+        np.zeros((5, nn + 1)),
         np.zeros((n_log, n)), np.zeros((n_log, n)), np.zeros(n_log), np.zeros(n_log),
-        np.zeros(n_log), np.zeros(n_log),
+        np.zeros(n_log), np.zeros(n_log), np.zeros((n_log, 2)),
     )
 
 

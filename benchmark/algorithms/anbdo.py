@@ -168,6 +168,18 @@ class ANBDOBase(KernelAlgorithm):
         "tau_slow_s": 0.05,        # mean of the tones for the switch test
         "tau_jump_s": 0.5,         # slow error reference of the restart test
         "holdoff_s": 0.2,
+        # rule (iii), continuously moving tones: when the estimates drift faster than
+        # track_on_hz_s for track_on_s (after holdoff), stay in RLS with lambda_track;
+        # back to lambda_bar (and the OE switch) after track_off_s below track_off_hz_s
+        "lambda_track": 0.98,
+        "track_on_hz_s": 1.5,
+        "track_off_hz_s": 0.75,
+        "track_on_s": 0.15,        # 0: rule (iii) off
+        "track_off_s": 0.3,
+        "tau_vel_s": 0.05,         # EMA of the drift rate (on test)
+        "tau_vel_off_s": 0.25,     # slower EMA of the drift rate (off test: noise averages out)
+        "track_lead_s": 0.07,      # Q built at f_hat + lead * drift while tracking (lag of RLS and Q)
+        "persist_s": 0.1,          # OE: restart after a ratio > restart_thr this long (0: off)
         "inverse": "hinf",         # 'hinf' (benchmark.inverse) or 'ls'
         "inverse_file": "",        # optional .mat with numINVP/denINVP
         "inverse_dc_leak": 0.01,   # poles of a file inverse at z ~ 1 moved to 1 - leak
@@ -214,7 +226,7 @@ class ANBDOBase(KernelAlgorithm):
             raise ConfigError(where, "init_hz", f"{p['n']} frequencies, got {len(p['init_hz'])}")
         if not 0 < p["band_lo_hz"] < p["band_hi_hz"]:
             raise ConfigError(where, "band_lo_hz", "0 < band_lo_hz < band_hi_hz")
-        for key in ("lambda0", "lambda_low", "lambda_bar", "lambda_rate", "alpha_paa_start",
+        for key in ("lambda0", "lambda_low", "lambda_bar", "lambda_rate", "lambda_track", "alpha_paa_start",
                     "alpha_paa_end", "alpha_paa_rate"):
             if not 0.0 < p[key] <= 1.0:
                 raise ConfigError(where, key, f"in (0, 1], got {p[key]}")
@@ -242,7 +254,8 @@ class ANBDOBase(KernelAlgorithm):
         theta0 = np.zeros(n)
         K._theta_from_x(x0, n, theta0, np.zeros(2 * (2 * n + 1)))
         design = K.DESIGNS[self.design]
-        nq0 = int(p["q0_blocks"]) if self.design == "multi" else 0
+        nq0 = (int(p["q0_blocks"]) if self.design == "multi" else
+               int(p.get("fir_nyquist_zeros", 0)) if self.design == "fir" else 0)
         nblk = m + nq0 if self.design == "multi" else 1
 
         def samples(key):
@@ -279,6 +292,12 @@ class ANBDOBase(KernelAlgorithm):
         P[K.P_C_COMP] = p["compensator_rate"]
         P[K.P_LAMBDA_OE] = p["lambda_oe"]
         P[K.P_C_JREF] = 1.0 - math.exp(-1.0 / (p["tau_jump_s"] * fs))
+        P[K.P_LAMBDA_TRACK] = p["lambda_track"]
+        P[K.P_VEL_ON] = p["track_on_hz_s"]
+        P[K.P_VEL_OFF] = p["track_off_hz_s"]
+        P[K.P_C_VEL] = 1.0 - math.exp(-1.0 / (p["tau_vel_s"] * fs))
+        P[K.P_LEAD] = p["track_lead_s"]
+        P[K.P_C_VEL_OFF] = 1.0 - math.exp(-1.0 / (p["tau_vel_off_s"] * fs))
         PI = np.zeros(K.NP_INT, np.int64)
         PI[K.PI_N] = n
         PI[K.PI_M] = m
@@ -296,6 +315,9 @@ class ANBDOBase(KernelAlgorithm):
         PI[K.PI_Q_UPDATE] = int(p["q_update"])
         PI[K.PI_DETECT] = int(bool(p["detect"]))
         PI[K.PI_NLOG] = int(context.n_samples)
+        PI[K.PI_TRACK_ON] = int(round(p["track_on_s"] * fs))
+        PI[K.PI_TRACK_OFF] = samples("track_off_s")
+        PI[K.PI_PERSIST] = int(round(p["persist_s"] * fs))
         state = K.make_state(P=P, PI=PI, g_sos=g_sos, m_sos=m_sos, dm_sos=dm_sos, s0_sos=s0_sos,
                              bp_sos=bp_sos, theta0=theta0, n_log=int(context.n_samples))
         return K.anbdo_step, state
@@ -316,12 +338,15 @@ class ANBDOBase(KernelAlgorithm):
             "lambda": self._field("log_lam")[:k].copy(),
             "detected": self._field("log_det")[:k].copy(),
             "gate": self._field("log_gate")[:k].copy(),
+            "tracking": self._field("log_trk")[:k, 0].copy(),   # rule (iii) active
+            "drift_hz_s": self._field("log_trk")[:k, 1].copy(), # largest |d f_hat / dt|
             "final_freq_hz": freq[-1].copy() if k else np.full(int(self.params["n"]), np.nan),
             "final_theta": self._field("theta").copy(),
             "n_detections": float(si[K.SI_N_DETECT]),
             "n_switches": float(si[K.SI_N_SWITCH]),
             "n_restarts": float(si[K.SI_N_RESTART]),
             "n_projections": float(si[K.SI_N_PROJ]),
+            "n_tracking": float(si[K.SI_N_TRACK]),
             "max_abs_a": float(self._field("S")[K.S_UMAX]),
         }
 
@@ -343,7 +368,7 @@ class ANBDODirectQ(ANBDOBase):
     name = "anbdo-directq"
     summary = "adaptive narrow-band DOB, direct-Q design, two-stage RLS/OE PAA"
     design = "direct"
-    defaults = dict(ANBDOBase.defaults, q0_blocks=0, alpha=0.96)
+    defaults = dict(ANBDOBase.defaults, q0_blocks=0, alpha=0.98)   # 0.96 was unstable at 95 Hz
     n_defaults = {n: dict(v, alpha=0.98) for n, v in ANBDOBase.n_defaults.items() if n > 1}
 
 
@@ -354,7 +379,10 @@ class ANBDOFir(ANBDOBase):
     name = "anbdo-fir"
     summary = "adaptive narrow-band DOB, FIR Q (amplifies noise), two-stage RLS/OE PAA"
     design = "fir"
-    defaults = dict(ANBDOBase.defaults, q0_blocks=0)
+    # fir_nyquist_zeros: zeros of Q at z = -1 (deviation from the minimal FIR Q, whose
+    # |Q| grows to about +11 dB at Nyquist: with the inverse M the loop then oscillates
+    # at 400 Hz and saturates; the notch at the tones is kept exactly)
+    defaults = dict(ANBDOBase.defaults, q0_blocks=0, fir_nyquist_zeros=3)
 
 
 # ----------------------------------------------------------------------------------------------
