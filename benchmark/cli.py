@@ -7,6 +7,7 @@ Usage::
                                [--plant NAME] [--plant-data DIR] [--own-model] [--out DIR] [--seed N]
     python -m benchmark check SUITE [--results DIR] [--thresholds FILE]
     python -m benchmark inverse [--plant NAME] [--plant-data DIR] [--m M] [--order N] [--published FILE]
+    python -m benchmark bias [--plant-data DIR] [--param KEY=VALUE ...]
 
 Errors a user can cause print one line and exit with status 2.
 """
@@ -139,6 +140,19 @@ def _cmd_inverse(args) -> int:
     return 0
 
 
+def _cmd_bias(args) -> int:
+    from .algorithms.anbdo import format_bias_table, frequency_bias_table
+
+    params = typed_params("anbdo-multiq", parse_params(args.param or [], ["anbdo-multiq"])["anbdo-multiq"])
+    params.pop("paa", None)
+    rows = frequency_bias_table(args.plant_data, paas=("rls", "two-stage"), **params)
+    extra = f" with {', '.join(f'{k}={v}' for k, v in params.items())}" if params else ""
+    print(f"anbdo-multiq{extra}: estimated frequency at the end of each level-1 step test "
+          "(mean over the last 0.5 s), RLS alone against the two-stage RLS/OE scheme\n")
+    print(format_bias_table(rows))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m benchmark``."""
     parser = argparse.ArgumentParser(prog="python -m benchmark", description=__doc__.split("\n")[0])
@@ -169,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     inv.add_argument("--m", type=int, default=2, help="delay matched by M G (samples)")
     inv.add_argument("--order", type=int, default=None, help="reduced order of the design")
     inv.add_argument("--published", metavar="FILE", help=".mat file with numINVP/denINVP")
+    bias = sub.add_parser("bias", help="frequency estimates of RLS alone and of RLS/OE (level 1)")
+    bias.add_argument("--plant-data", metavar="DIR")
+    bias.add_argument("--param", action="append", metavar="KEY=VALUE", help="anbdo-multiq parameter")
     return parser
 
 
@@ -176,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        commands = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check, "inverse": _cmd_inverse}
+        commands = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check, "inverse": _cmd_inverse,
+                    "bias": _cmd_bias}
         return commands[args.command](args)
     except BenchmarkError as exc:
         print(f"error: {exc}", file=sys.stderr)

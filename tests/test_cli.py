@@ -64,3 +64,15 @@ def test_inverse_report_own_model():
     line = next(l for l in r.stdout.splitlines() if l.startswith("designed:"))
     err = float(line.split("max|MP - z^-2| = ")[1].split()[0])
     assert "order 23" in line and err < 0.1
+
+
+def test_bias_table_rls_biased_oe_not():
+    """Without the band-pass prefilter, RLS alone is biased by Hz; the OE stage removes it."""
+    r = cli("bias", "--param", "prefilter_order=0")
+    assert r.returncode == 0, r.stderr
+    rows = {line.split("|")[1].strip(): [float(v) for v in line.split("|")[2:-1]]
+            for line in r.stdout.splitlines() if line.startswith("| step-")}
+    assert len(rows) == 10
+    for test_id, (true, rls, rls_err, oe, oe_err) in rows.items():
+        assert abs(oe_err) < 0.05, (test_id, oe_err)
+    assert rows["step-50"][2] > 1.0 and rows["step-95"][2] > 1.0
