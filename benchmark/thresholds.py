@@ -104,7 +104,8 @@ def check_frame(frame: pd.DataFrame, rules: list[Rule], suite: str) -> list[str]
     out = []
     for rule in applicable_rules(frame, rules, suite)[0]:
         rows = frame[frame["algorithm_label"] == rule.algorithm]
-        rows = rows[[rule.applies_to_model(m) for m in rows["plant_model"]]] if rule.model else rows
+        if rule.model:
+            rows = rows[rows["plant_model"].map(rule.applies_to_model).astype(bool)]
         if rule.kind:
             rows = rows[rows["test_kind"] == rule.kind]
         if rule.tests:

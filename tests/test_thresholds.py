@@ -36,6 +36,9 @@ def test_model_scoping():
     assert check_frame(frame(model="own"), official_only, "level1") == []  # skipped for the own model
     own_only = [Rule("level1", "alg", "ga_db", min=99.0, model="own")]
     assert len(check_frame(frame(model="own"), own_only, "level1")) == 2
+    # a rule of the frame's model for an algorithm that was not run: missing, not a crash
+    other = [Rule("level1", "not-run", "ga_db", min=0.0, model="own")]
+    assert check_frame(frame(model="own"), other, "level1")[0].endswith("no matching result row")
 
 
 def test_repository_rules_parse():
