@@ -78,6 +78,10 @@ class TestSpec:
     amplitude: float
     duration: float
     segments: tuple[Segment, ...]
+    source_file: str = field(default="", compare=False, repr=False)
+    """File the test was defined in (for error messages)."""
+    source_field: str = field(default="", compare=False, repr=False)
+    """Table of that file that defined the test (for error messages)."""
 
     @property
     def t_on(self) -> float:
@@ -181,15 +185,16 @@ class Suite:
                 return t
         raise UnknownNameError(f"test of suite {self.name}", test_id, [t.test_id for t in self.tests])
 
-    def validate_for(self, fs: float, origin: str = "") -> None:
-        """Check every frequency is below Nyquist and every record fits, for rate ``fs``."""
+    def validate_for(self, fs: float) -> None:
+        """Check every frequency is below the Nyquist frequency of rate ``fs`` (Hz)."""
         nyq = fs / 2
         for t in self.tests:
             for seg in t.segments:
                 for f in seg.f_start + seg.f_end:
                     if f >= nyq:
-                        raise ConfigError(origin or self.name, f"test {t.test_id}",
-                                          f"frequencies below Nyquist ({nyq:g} Hz), got {f:g} Hz")
+                        raise ConfigError(t.source_file or self.name, t.source_field or f"test {t.test_id}",
+                                          f"frequencies below Nyquist ({nyq:g} Hz at fs = {fs:g} Hz) "
+                                          f"for test {t.test_id}, got {f:g} Hz")
 
 
 def _parse(root: Table) -> Suite:
@@ -227,7 +232,8 @@ def _parse(root: Table) -> Suite:
                                       f"it ends at {segments[-1].t_end:g} s")
         if any(t.test_id == test_id for t in tests):
             raise where.error("tones_hz", f"unique tests, '{test_id}' appears twice")
-        tests.append(TestSpec(name, test_id, kind, amplitude, duration, tuple(segments)))
+        tests.append(TestSpec(name, test_id, kind, amplitude, duration, tuple(segments),
+                              where.source, where.path))
 
     if root.has("simple_step"):
         st = root.table("simple_step")

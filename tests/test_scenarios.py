@@ -75,5 +75,6 @@ def test_roundtrip_and_errors():
     with pytest.raises(ConfigError, match="suite.duration.*positive"):
         Suite.from_data(bad)
     bad = dict(s.to_data(), simple_step={"t_on": 5.0, "t_off": 20.0, "tones_hz": [[500]]})
-    with pytest.raises(ConfigError, match="Nyquist"):
+    with pytest.raises(ConfigError, match=r"^<data>: field 'simple_step': frequencies below Nyquist "
+                                          r"\(400 Hz at fs = 800 Hz\) for test step-500, got 500 Hz$"):
         Suite.from_data(bad).validate_for(FS)
