@@ -208,9 +208,16 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
                 except (ValueError, OSError, KeyError):
                     pass  # unreadable leftovers are recomputed
             if data is None:
-                data = _prepare(plant, test, config.seed)
-            row = run_test(suite, test, plant, choice, data, config,
-                           trace_path if config.save_traces else None)
+                try:
+                    data = _prepare(plant, test, config.seed)
+                except BenchmarkError as exc:  # e.g. a noise record shorter than the test
+                    data = exc
+            if isinstance(data, BenchmarkError):
+                row = _describe_row(suite, test, plant, choice, config.seed)
+                row.update(error=f"test not prepared: {data}", wall_s=0.0)
+            else:
+                row = run_test(suite, test, plant, choice, data, config,
+                               trace_path if config.save_traces else None)
             row["spec_key"] = key
             write_json(row_path, row)
             rows.append(row)

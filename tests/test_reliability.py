@@ -241,3 +241,15 @@ def test_random_invalid_scenarios_name_the_field(data, mutation):
         Suite.from_data(data, origin="random.toml")
     message = str(info.value)
     assert message.startswith("random.toml: field '") and field in message and "\n" not in message
+
+
+def test_test_that_cannot_be_prepared_is_an_error_row(tmp_path):
+    """Tests longer than the recorded noise become error rows; the sweep completes."""
+    plant = build(fake_official(tmp_path / "official"))   # its noise record: 80000 samples (100 s)
+    data = short_suite().to_data()
+    data = dict(data, suite=dict(data["suite"], duration=120.0),
+                simple_step=dict(data["simple_step"], t_off=110.0))
+    frame = run_suite(Suite.from_data(data), ["baseline"], plant=plant, out=tmp_path / "out", progress=None)
+    assert len(frame) == 3 and len(pd.read_csv(tmp_path / "out" / "short" / "summary.csv")) == 3
+    for error in frame["error"]:
+        assert error.startswith("test not prepared: noise record 'bruitbench' holds 80000 samples, 96000 needed")
