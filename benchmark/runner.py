@@ -9,6 +9,7 @@ the same specification key are reused, so a killed sweep resumes where it stoppe
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import platform
@@ -64,6 +65,17 @@ class RunConfig:
 
 def _digest(data: Any) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """Fingerprint of the package's source: rows computed by other code are not reused."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
 
 
 @dataclass
@@ -184,7 +196,7 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
         "algorithms": [{"name": c.name, "label": c.label, "overrides": c.params,
                         "params": make_algorithm(c.name, **effective_params(suite, c)).params} for c in choices],
         "seed": config.seed, "compiled": config.compiled, "residual_bound": config.residual_bound,
-        "arb_bench_version": __version__, "python": platform.python_version(),
+        "arb_bench_version": __version__, "code_digest": code_digest(), "python": platform.python_version(),
         "numpy": np.__version__,
     }
     write_json(folder / "spec.json", spec)
@@ -194,7 +206,8 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
         for choice in choices:
             key = _digest({"suite": suite.to_data(), "plant": plant.describe(), "test": test.test_id,
                            "algorithm": choice.label, "seed": config.seed,
-                           "residual_bound": config.residual_bound, "version": __version__})
+                           "residual_bound": config.residual_bound, "version": __version__,
+                           "code": code_digest(), "compiled": config.compiled})
             row_path = folder / "runs" / slug(choice.label) / f"{slug(test.test_id)}.json"
             trace_path = folder / "traces" / slug(choice.label) / f"{slug(test.test_id)}.npz"
             if config.resume and row_path.is_file():
