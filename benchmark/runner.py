@@ -67,6 +67,19 @@ def _digest(data: Any) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def _plant_fingerprint(plant: Plant) -> str:
+    """Digest of the plant's models and noise (a hash only: no coefficient is stored)."""
+    h = hashlib.sha256(json.dumps(plant.describe(), sort_keys=True, default=str).encode())
+    for tf in (plant.secondary, plant.primary, plant.nominal, plant.controller):
+        h.update(np.ascontiguousarray(tf.b).tobytes())
+        h.update(np.ascontiguousarray(tf.a).tobytes())
+    h.update(repr(plant.noise).encode())
+    record = getattr(plant.noise, "record", None)
+    if record is not None:
+        h.update(np.ascontiguousarray(record).tobytes())
+    return h.hexdigest()[:16]
+
+
 @functools.lru_cache(maxsize=1)
 def code_digest() -> str:
     """Fingerprint of the package's source: rows computed by other code are not reused."""
@@ -188,6 +201,7 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
                for a in (algorithms or algorithm_names())]
     for choice in choices:  # unknown names and parameters fail before any work
         make_algorithm(choice.name, **effective_params(suite, choice))
+    plant_key = _plant_fingerprint(plant)
     folder = Path(out) / suite.name
     for stale in folder.rglob(".*.tmp") if folder.is_dir() else ():
         stale.unlink(missing_ok=True)  # left by a writer killed before its rename
@@ -204,7 +218,7 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
     for test in suite.tests:
         data = None
         for choice in choices:
-            key = _digest({"suite": suite.to_data(), "plant": plant.describe(), "test": test.test_id,
+            key = _digest({"suite": suite.to_data(), "plant": plant_key, "test": test.test_id,
                            "algorithm": choice.label, "seed": config.seed,
                            "residual_bound": config.residual_bound, "version": __version__,
                            "code": code_digest(), "compiled": config.compiled})
