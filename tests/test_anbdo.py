@@ -181,3 +181,20 @@ def test_rule_iii_tracks_a_chirp_and_settles():
     ms_track = np.mean(r.y[sweep] ** 2)
     ms_fixed = np.mean(res[0.0][0].y[sweep] ** 2)
     assert ms_track < 0.2 * ms_fixed
+
+
+def test_multiq_n_dependent_defaults():
+    """The benchmark entry keeps one Q0 block; alphas follow n (and q0_blocks); explicit
+    values win and are what ``params`` records; the other designs keep their own defaults."""
+    for n, alpha in ((1, 0.93), (2, 0.96), (3, 0.97)):
+        algo = make_algorithm("anbdo-multiq", n=n)
+        assert algo.params["alpha"] == alpha and algo.params["q0_blocks"] == 1
+    for n, alpha in ((1, 0.955), (2, 0.97), (3, 0.975)):
+        assert make_algorithm("anbdo-multiq", n=n, q0_blocks=0).params["alpha"] == alpha
+    algo = make_algorithm("anbdo-multiq", n=3, alpha=0.95, q0_blocks=0)
+    assert algo.params["alpha"] == 0.95 and algo.overrides == {"alpha": 0.95, "n": 3, "q0_blocks": 0}
+    assert make_algorithm("anbdo-directq", n=3).params["alpha"] == 0.98
+    assert make_algorithm("anbdo-fir", n=2).params["alpha"] == 0.96
+    # the recorded parameters, passed back explicitly, give the same parameters
+    again = make_algorithm("anbdo-multiq", **make_algorithm("anbdo-multiq", n=2).params)
+    assert again.params == make_algorithm("anbdo-multiq", n=2).params

@@ -40,7 +40,8 @@ def test_algorithm_protocol(name):
     assert issubclass(cls, Algorithm) and cls.name == name and cls.summary
     assert list(inspect.signature(cls.step).parameters) == ["self", "y", "u_prev"]
     algo = cls()
-    assert algo.params == dict(cls.defaults) and algo.label == name
+    assert algo.label == name and set(algo.params) == set(cls.defaults) and algo.overrides == {}
+    assert cls(**algo.params).params == algo.params  # recorded parameters reproduce the run
     with pytest.raises(UnknownNameError, match=f"unknown parameter of algorithm {name} 'no_such_param'"):
         cls(no_such_param=1)
 

@@ -13,7 +13,8 @@ The disturbance polynomial ``A = prod(1 - 2 cos w_i z^-1 + z^-2)`` is identified
 fixed compensator (eqs. 27-29) or both (two-stage, automatic switching, automatic
 restart on a jump of the prediction error). Three Q designs are registered:
 
-* ``anbdo-multiq``: ``Q = Q1^m Q0^q0_blocks`` (the benchmark entry, one Q0 block);
+* ``anbdo-multiq``: ``Q = Q1^m Q0^q0_blocks``, the benchmark entry with one Q0 block as in the
+  paper (``q0_blocks=0`` selects its own narrower alphas, see ``ANBDOMultiQ``);
 * ``anbdo-directq``: ``Q = B_Q / A(alpha z^-1)`` from the Diophantine equation;
 * ``anbdo-fir``: the FIR internal-model Q (no damping, amplifies noise: waterbed).
 
@@ -196,21 +197,12 @@ class ANBDOBase(KernelAlgorithm):
             "alpha_paa_start": 0.9},
     }
 
-    def __init__(self, **params: Any):
-        self.given = frozenset(params)
-        super().__init__(**params)
-
-    @property
-    def effective(self) -> dict[str, Any]:
-        """Parameters in use: explicit ones, else the n-dependent defaults, else ``defaults``."""
-        out = dict(self.params)
-        for key, value in self.n_defaults.get(int(out["n"]), {}).items():
-            if key not in self.given:
-                out[key] = value
-        return out
+    def derived_defaults(self, params: dict[str, Any]) -> dict[str, Any]:
+        """The n-dependent defaults (``n_defaults``) of the parameters not given."""
+        return dict(self.n_defaults.get(int(params["n"]), {}))
 
     def validate(self) -> None:
-        p = self.effective
+        p = self.params
         where = f"algorithm {self.name}"
         if p["n"] not in (1, 2, 3):
             raise ConfigError(where, "n", f"1, 2 or 3 tones, got {p['n']}")
@@ -235,7 +227,7 @@ class ANBDOBase(KernelAlgorithm):
 
     # ------------------------------------------------------------------------------------------
     def build(self, context: LoopContext):
-        p = self.effective
+        p = self.params
         fs = float(context.fs)
         n, m = int(p["n"]), int(p["m"])
         nom = context.nominal
@@ -353,12 +345,27 @@ class ANBDOBase(KernelAlgorithm):
 
 @register_algorithm
 class ANBDOMultiQ(ANBDOBase):
-    """ANBDO with the multi-Q filter ``Q1^m Q0`` (Chen & Tomizuka's benchmark entry)."""
+    """ANBDO with the multi-Q filter ``Q1^m Q0^q0_blocks`` (Chen & Tomizuka's benchmark entry)."""
 
     name = "anbdo-multiq"
-    summary = "adaptive narrow-band DOB, multi-Q (Q1^m Q0), two-stage RLS/OE PAA"
+    summary = "adaptive narrow-band DOB, multi-Q (Q1^m Q0^q0_blocks), two-stage RLS/OE PAA"
     design = "multi"
     defaults = dict(ANBDOBase.defaults)
+    # The benchmark entry keeps one Q0 block (2013 seed, section VII), with the alphas of
+    # the shared n-dependent defaults. With ``q0_blocks=0`` the alphas below apply: the DA
+    # of the simple-step tests is bounded by the broadband noise left in the 1.5625 Hz PSD
+    # bin of each tone, not by the frequency estimate (errors < 0.01 Hz; Q frozen at the
+    # true tones gives the same DA); near a tone 1 - z^-m Q1^m Q0 ~ (m + alpha^n) A/A(alpha z^-1)
+    # against m A/A(alpha z^-1) without Q0, so Q0 costs ~3.5 dB of in-bin attenuation. Those
+    # alphas keep the robustness term |Q (G M - z^-m)/(1 + G C)| next to the 98.5 Hz
+    # anti-resonance (|G M - z^-m| ~ 1.7) as small as with Q0 for every tone set in 50-95 Hz.
+    q0_free_alpha = {1: 0.955, 2: 0.97, 3: 0.975}
+
+    def derived_defaults(self, params: dict[str, Any]) -> dict[str, Any]:
+        out = super().derived_defaults(params)
+        if int(params["q0_blocks"]) == 0 and int(params["n"]) in self.q0_free_alpha:
+            out["alpha"] = self.q0_free_alpha[int(params["n"])]
+        return out
 
 
 @register_algorithm

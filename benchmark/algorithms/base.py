@@ -115,19 +115,32 @@ class Algorithm(abc.ABC):
         unknown = set(params) - set(self.defaults)
         if unknown:
             raise UnknownNameError(f"parameter of algorithm {self.name}", sorted(unknown)[0], self.defaults)
+        given = {k: coerce_param(self.name, k, self.defaults[k], v) for k, v in params.items()}
+        self.given = frozenset(given)
         merged = dict(self.defaults)
-        for key, value in params.items():
-            merged[key] = coerce_param(self.name, key, self.defaults[key], value)
+        merged.update(given)
+        derived = self.derived_defaults(dict(merged))
+        merged.update({k: coerce_param(self.name, k, self.defaults[k], v)
+                       for k, v in derived.items() if k not in given})
         self.params: dict[str, Any] = merged
+        """The parameters in use (recorded with every result: passing them back reproduces the run)."""
         self.validate()
+
+    def derived_defaults(self, params: dict[str, Any]) -> dict[str, Any]:
+        """Defaults that depend on other parameters (e.g. on the number of tones).
+
+        Called with the defaults updated by the given parameters; returns values for
+        parameters the user did not give. The base class derives nothing.
+        """
+        return {}
 
     def validate(self) -> None:
         """Check parameter values (override to add range checks); raise ConfigError."""
 
     @property
     def overrides(self) -> dict[str, Any]:
-        """Parameters that differ from the defaults."""
-        return {k: v for k, v in self.params.items() if v != self.defaults[k]}
+        """The parameters given explicitly."""
+        return {k: self.params[k] for k in sorted(self.given)}
 
     @property
     def label(self) -> str:
