@@ -32,6 +32,7 @@ import numpy as np
 from scipy import signal
 
 from ..errors import ConfigError
+from ..inverse import design_nominal_inverse
 from ..lti import DiscreteTF, sos_from_tf, sos_from_zpk
 from ..registry import register_algorithm
 from . import _anbdo_kernels as K
@@ -53,18 +54,10 @@ def _inverse_cached(b: tuple, a: tuple, fs: float, m: int, method: str, inverse_
     b_arr, a_arr = np.array(b), np.array(a)
     if inverse_file:
         return _inverse_from_file(inverse_file, fs, dc_leak)
-    if method == "hinf":
-        try:
-            from .. import inverse as inv_mod  # colleagues' H-infinity design
-        except ImportError:
-            inv_mod = None
-        if inv_mod is not None and hasattr(inv_mod, "design_nominal_inverse"):
-            design = inv_mod.design_nominal_inverse(b_arr, a_arr, fs, m=m)
-            sos = np.ascontiguousarray(np.atleast_2d(np.asarray(design.sos, dtype=float)))
-            delay = int(getattr(design, "delay", 0) or 0)
-            return sos, delay, "hinf"
-        method = "ls"   # fall back to the least-squares inverse until benchmark.inverse exists
-    if method == "ls":
+    if method == "hinf":  # eq. 7 of the 2013 seed, benchmark.inverse
+        design = design_nominal_inverse(b_arr, a_arr, fs, m=m)
+        return np.ascontiguousarray(np.atleast_2d(np.asarray(design.sos, dtype=float))), 0, "hinf"
+    if method == "ls":  # least-squares FIR inverse (kept for comparison)
         sos, delay = K.ls_inverse_sos(b_arr, a_arr, fs, m)
         return sos, delay, "ls"
     raise ConfigError("algorithm anbdo", "inverse", f"'hinf' or 'ls', got {method!r}")
