@@ -186,7 +186,7 @@ def markdown_summary(frame: pd.DataFrame, title: str) -> str:
                   _fmt(r.get("max_abs_down"), 1e3), _fmt(r.get("ms_up"), 1e6), _fmt(r.get("ms_down"), 1e6),
                   _fmt(r["ga_db"])] for _, r in chirps.iterrows()]
         parts += ["## Chirp tests (as Table III)", "",
-                  _table(["algorithm", "bands (Hz)", "max e up", "max e down", "E(e^2) up", "E(e^2) down",
+                  _table(["algorithm", "bands (Hz)", "max e up", "max e down", "E(e²) up", "E(e²) down",
                           "GA final hold (dB)"], lines), ""]
     failed = frame[frame["error"] != ""]
     if len(failed):
