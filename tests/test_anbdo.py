@@ -198,3 +198,188 @@ def test_multiq_n_dependent_defaults():
     # the recorded parameters, passed back explicitly, give the same parameters
     again = make_algorithm("anbdo-multiq", **make_algorithm("anbdo-multiq", n=2).params)
     assert again.params == make_algorithm("anbdo-multiq", n=2).params
+
+
+# ----------------------------------------------------------------------------------------------
+# per-tone damping alpha_i of the Q filter
+def _q_response(x, aq, m=2, nq0=1, design=0, per_tone=1, alpha=0.93, n_w=2000):
+    """Frequency response of the kernel's Q cascade (numerators x per-tone denominators)."""
+    n = x.size
+    nn = 2 * n
+    nblk = m + nq0 if design == 0 else 1
+    qnum = np.zeros((nblk, nn + 1))
+    qden = np.zeros((n, 2))
+    work = np.zeros(n + nn + 1 + 2 * m + 1)
+    aqpoly = np.zeros(nn + 1)
+    if per_tone:
+        K._q_coefficients_per_tone(x, n, m, design, nq0, alpha, np.zeros(nn + 1), qnum, qden, work, 1,
+                                   np.asarray(aq, float), aqpoly)
+    else:   # the shared-alpha function the kernel runs when the table is off
+        K._q_coefficients(x, n, m, design, nq0, alpha, np.zeros(nn + 1), qnum, qden, work)
+    w = np.linspace(1e-3, np.pi, n_w)
+    zi = np.exp(-1j * w)
+    den = np.ones_like(zi)
+    for i in range(n):
+        den = den * (1.0 + qden[i, 0] * zi + qden[i, 1] * zi ** 2)
+    q = np.ones_like(zi)
+    for b in range(nblk):
+        q = q * np.polyval(qnum[b, ::-1], zi) / den
+    return q, qnum, qden, w
+
+
+def _kernel_q_at(x, aq, w, m=2, nq0=1):
+    """Q of the kernel evaluated at the frequencies ``w`` (rad/sample)."""
+    n = x.size
+    nn = 2 * n
+    qnum = np.zeros((m + nq0, nn + 1))
+    qden = np.zeros((n, 2))
+    K._q_coefficients_per_tone(x, n, m, 0, nq0, 0.9, np.zeros(nn + 1), qnum, qden,
+                               np.zeros(n + nn + 2 * m + 2), 1, np.asarray(aq, float), np.zeros(nn + 1))
+    zi = np.exp(-1j * np.asarray(w, float))
+    den = np.ones_like(zi)
+    for i in range(n):
+        den = den * (1.0 + qden[i, 0] * zi + qden[i, 1] * zi ** 2)
+    q = np.ones_like(zi)
+    for b in range(m + nq0):
+        q = q * np.polyval(qnum[b, ::-1], zi) / den
+    return q, qden
+
+
+@pytest.mark.parametrize("tones,aq", [([63.0], [0.88]), ([55.0, 82.0], [0.9, 0.96]),
+                                      ([52.0, 71.0, 93.0], [0.89, 0.95, 0.97])])
+def test_per_tone_alpha_exact_notch_and_stable(tones, aq):
+    """1 - z^-m Q1^m Q0 vanishes at every tone whatever its own alpha; Q is stable with
+    the poles of each tone at radius alpha_i."""
+    x = 2 * np.cos(2 * np.pi * np.array(tones) / FS)
+    w = 2 * np.pi * np.array(tones) / FS
+    for m in (1, 2, 3):
+        q, qden = _kernel_q_at(x, aq, w, m=m)
+        np.testing.assert_allclose(1.0 - np.exp(-1j * w * m) * q, 0.0, atol=1e-10)
+    for i, a in enumerate(aq):
+        poles = np.roots([1.0, qden[i, 0], qden[i, 1]])
+        np.testing.assert_allclose(np.abs(poles), a, rtol=1e-12)
+    # the in-band notch of 1 - z^-2 Q is wider (smaller |.| next to the tone) for a smaller alpha
+    off = 2 * np.pi * (np.array(tones) + 0.5) / FS
+    q_wide, _ = _kernel_q_at(x, np.asarray(aq) - 0.02, off)
+    q_narrow, _ = _kernel_q_at(x, aq, off)
+    assert np.all(np.abs(1 - np.exp(-2j * off) * q_wide) < np.abs(1 - np.exp(-2j * off) * q_narrow))
+
+
+@pytest.mark.parametrize("design", [0, 1])
+@pytest.mark.parametrize("tones", [[60.0], [55.0, 80.0], [50.0, 65.0, 90.0]])
+def test_equal_alphas_reproduce_the_shared_alpha_filter(tones, design):
+    x = 2 * np.cos(2 * np.pi * np.array(tones) / FS)
+    for alpha in (0.88, 0.93, 0.97):
+        qa, na, da, _ = _q_response(x, [alpha] * x.size, design=design, per_tone=1, alpha=0.5,
+                                    nq0=1 if design == 0 else 0)
+        qb, nb, db, _ = _q_response(x, [0.1] * x.size, design=design, per_tone=0, alpha=alpha,
+                                    nq0=1 if design == 0 else 0)
+        np.testing.assert_allclose(na, nb, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(da, db, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(qa, qb, rtol=1e-10, atol=1e-12)
+
+
+def test_per_tone_q0_zeros():
+    """Q0 = 1 - k0 A/A_Q, k0 = prod alpha_i: equal alphas give the Appendix's zeros at
+    +-sqrt(alpha); for one tone they sit at +-sqrt(alpha_1); unequal alphas move them
+    close to +-sqrt of the geometric mean (the pair is no longer exact)."""
+    for tones, aq in (([70.0], [0.88]), ([60.0, 80.0], [0.93, 0.93]), ([60.0, 80.0], [0.9, 0.96])):
+        x = 2 * np.cos(2 * np.pi * np.array(tones) / FS)
+        _, qnum, _, _ = _q_response(x, aq, m=2, nq0=1)
+        zeros = np.roots(qnum[2])
+        target = np.sqrt(np.prod(aq) ** (1.0 / len(aq)))
+        d = np.min(np.abs(zeros[:, None] - np.array([target, -target])[None, :]), axis=0)
+        tol = 1e-8 if len(set(aq)) == 1 else 0.02
+        assert np.all(d < tol)
+
+
+def test_alpha_table_lookup():
+    tab = np.array([0.93, 0.90, 0.88, 0.88, 0.92])
+    f0, df = 50.0, 2.0
+    assert K._alpha_lookup(tab, f0, df, 40.0, 5) == 0.93        # clamped below
+    assert K._alpha_lookup(tab, f0, df, 70.0, 5) == 0.92        # clamped above
+    assert K._alpha_lookup(np.append(tab, [0.5, 0.5]), f0, df, 70.0, 5) == 0.92   # only size entries
+    assert K._alpha_lookup(tab, f0, df, 52.0, 5) == pytest.approx(0.90, abs=1e-15)
+    assert K._alpha_lookup(tab, f0, df, 51.0, 5) == pytest.approx(0.915, abs=1e-15)
+    assert K._alpha_lookup(tab, f0, df, 57.5, 5) == pytest.approx(0.88 + 0.75 * 0.04, abs=1e-15)
+    assert K._alpha_lookup(np.array([0.9, 0.0]), f0, df, 80.0, 1) == 0.9
+
+
+def test_alpha_table_follows_the_model_mismatch():
+    """alpha(f) stays in [alpha_min, alpha_max], is alpha_max where |M G - z^-m| is large
+    around f, alpha_min where it is small; with a perfect inverse it is alpha_min
+    wherever the waterbed alone meets the bound."""
+    from scipy import signal as sg
+
+    from benchmark.algorithms.anbdo import alpha_table
+
+    g = DiscreteTF([0.0, 0.0, 0.5], [1.0], FS, "G")
+    c = DiscreteTF([0.0], [1.0], FS, "C")
+    # an inverse that is exact (2, delay 0) except for a resonance at 100 Hz
+    cw = np.cos(2 * np.pi * 100.0 / FS)
+    m_bad = np.array([[2.0, -2 * 2 * 0.9 * cw, 2 * 0.81, 1.0, -2 * 0.97 * cw, 0.97 ** 2]])
+    f0, df, tab = alpha_table(g, c, m_bad, 0, alpha_min=0.88, alpha_max=0.93, s_max_db=6.0,
+                              f_lo=40.0, f_hi=110.0, df=0.5)
+    f = f0 + df * np.arange(tab.size)
+    assert np.all(tab >= 0.88 - 1e-12) and np.all(tab <= 0.93 + 1e-12)
+    w = 2 * np.pi * f / FS
+    _, hm = sg.sosfreqz(m_bad, worN=w)
+    delta = np.abs(hm * 0.5 * np.exp(-2j * w) - np.exp(-2j * w))
+    assert delta[(f >= 97) & (f <= 103)].min() > 10 * delta[(f >= 50) & (f <= 60)].max()
+    assert tab[(f >= 50) & (f <= 60)].max() == pytest.approx(0.88)
+    assert tab[(f >= 95) & (f <= 105)].min() == pytest.approx(0.93)
+    m_ok = np.array([[2.0, 0.0, 0.0, 1.0, 0.0, 0.0]])
+    _, _, tab_p = alpha_table(g, c, m_ok, 0, alpha_min=0.88, alpha_max=0.93, s_max_db=6.0)
+    np.testing.assert_allclose(tab_p, 0.88)
+
+
+def test_equal_alpha_bounds_reproduce_the_shared_alpha_run():
+    """alpha_min = alpha_max = alpha is today's filter bit for bit; the per-tone path with
+    a constant table (alpha_min < alpha_max, bound always met at alpha_min... = alpha)
+    agrees to rounding."""
+    plant = synthetic_plant(_White(1e-4))
+    n = 2400
+    y_ext = external_output(plant, tone(67.0, n, k_on=400), plant.noise.sample(n, 5, "x"))
+    common = dict(inverse="ls", warm_s=0.1)
+    ref = simulate(plant, make_algorithm("anbdo-multiq", alpha_min=0.93, alpha_max=0.93, **common), y_ext)
+    same = simulate(plant, make_algorithm("anbdo-multiq", alpha=0.93, alpha_min=0.93, **common), y_ext)
+    np.testing.assert_array_equal(ref.y, same.y)
+    # per-tone path: perfect model, so the table is alpha_min everywhere
+    a = make_algorithm("anbdo-multiq", alpha=0.95, alpha_min=0.9, alpha_max=0.95, **common)
+    b = make_algorithm("anbdo-multiq", alpha=0.9, alpha_min=0.9, alpha_max=0.9, **common)
+    ra, rb = simulate(plant, a, y_ext), simulate(plant, b, y_ext)
+    assert a.alpha_table is not None and b.alpha_table is None
+    np.testing.assert_allclose(a.alpha_table[1], 0.9)
+    np.testing.assert_allclose(ra.y, rb.y, rtol=1e-9, atol=1e-12)
+    assert np.allclose(a.info()["alpha_q"][-1], 0.9)
+
+
+def test_per_tone_alpha_defaults():
+    """One tone, one Q0 block: per-tone alpha in [0.88, alpha]; two or three tones and
+    q0_blocks=0 keep one shared alpha."""
+    one = make_algorithm("anbdo-multiq")
+    assert one.params["alpha_min"] == 0.88 and one.alpha_range() == (0.88, 0.93)
+    assert one.params["alpha_s_max_db"] == 5.0
+    for n in (2, 3):
+        algo = make_algorithm("anbdo-multiq", n=n)
+        lo, hi = algo.alpha_range()
+        assert lo == hi == algo.params["alpha"]
+    lo, hi = make_algorithm("anbdo-multiq", q0_blocks=0).alpha_range()
+    assert lo == hi == 0.955
+    assert make_algorithm("anbdo-multiq", alpha_min=0.93).alpha_range() == (0.93, 0.93)
+    with pytest.raises(Exception):
+        make_algorithm("anbdo-multiq", alpha_min=0.95)     # above alpha_max = alpha = 0.93
+
+
+def test_per_tone_alpha_compiled_and_interpreted_agree():
+    plant = synthetic_plant(_White(1e-4))
+    n = 1200
+    y_ext = external_output(plant, tone(63.0, n, k_on=300), plant.noise.sample(n, 3, "x"))
+    params = dict(inverse="ls", warm_s=0.1, rls_min_s=0.05, rls_max_s=0.3, holdoff_s=0.05,
+                  alpha_min=0.88, alpha_max=0.93)
+    a = make_algorithm("anbdo-multiq", **params)
+    b = make_algorithm("anbdo-multiq", **params)
+    ra = simulate(plant, a, y_ext, compiled=True)
+    rb = simulate(plant, b, y_ext, compiled=False)
+    np.testing.assert_allclose(rb.y, ra.y, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(b.info()["alpha_q"], a.info()["alpha_q"], rtol=1e-12)

@@ -62,7 +62,9 @@ P_VEL_OFF = 31         # tracking off: |d f_hat / dt| below this (Hz/s) ...
 P_C_VEL = 32           # EMA coefficient of the drift rate of the estimates
 P_LEAD = 33            # while tracking, Q is built at f_hat + lead * d f_hat/dt (lead in s)
 P_C_VEL_OFF = 34       # EMA coefficient of the slower drift rate of the tracking-off test
-NP_FLOAT = 35
+P_ATAB_F0 = 35         # per-tone alpha table: frequency of its first entry (Hz) ...
+P_ATAB_DF = 36         # ... and its step (Hz)
+NP_FLOAT = 37
 
 # indices of the int parameter array PI
 PI_N = 0               # number of tones
@@ -84,7 +86,8 @@ PI_NLOG = 15           # length of the logs
 PI_TRACK_ON = 16       # ... for this many samples (tracking on)
 PI_TRACK_OFF = 17      # ... for this many samples (tracking off)
 PI_PERSIST = 18        # OE: restart when E[e^2]/E[w^2] > restart_thr this long (0: off)
-NP_INT = 19
+PI_ATAB = 19           # entries of the per-tone alpha table alpha_Q(f) (0: one shared alpha)
+NP_INT = 20
 
 # indices of the float scalar state S
 S_EW = 0               # fast energy of w (detection)
@@ -232,6 +235,40 @@ def _project(theta, n, x, x_lo, x_hi, apoly):
 
 
 @numba.njit(cache=True)
+def _aq_poly(x, aq, n, out):
+    """Expand ``A_Q = prod (1 - alpha_i x_i z^-1 + alpha_i^2 z^-2)`` into ``out`` (2n + 1)."""
+    for j in range(2 * n + 1):
+        out[j] = 0.0
+    out[0] = 1.0
+    deg = 0
+    for i in range(n):
+        c1 = aq[i] * x[i]
+        c2 = aq[i] * aq[i]
+        for j in range(deg + 2, -1, -1):
+            v = out[j]
+            if j >= 1:
+                v -= c1 * out[j - 1]
+            if j >= 2:
+                v += c2 * out[j - 2]
+            out[j] = v
+        deg += 2
+
+
+@numba.njit(cache=True)
+def _alpha_lookup(tab, f0, df, f, size):
+    """Linear interpolation of the table ``tab[:size]`` (entries at ``f0 + j df``) at ``f`` (clamped)."""
+    t = (f - f0) / df
+    last = size - 1
+    if t <= 0.0 or last == 0:
+        return tab[0]
+    if t >= last:
+        return tab[last]
+    j = int(t)
+    fr = t - j
+    return tab[j] + fr * (tab[j + 1] - tab[j])
+
+
+@numba.njit(cache=True)
 def _q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work):
     """Coefficients of the Q cascade from the tones ``x_i = 2 cos(omega_i)``.
 
@@ -266,6 +303,115 @@ def _q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work):
         tgt[i] = 0.0
     for i in range(deg + 1):
         tgt[i] = apoly[i] * pw if design == 1 else (1.0 if i == 0 else 0.0)
+        pw *= alpha
+    for j in range(m):
+        acc = tgt[j]
+        for i in range(1, min(j, deg) + 1):
+            acc -= apoly[i] * kk[j - i]
+        kk[j] = acc
+    klen = m
+    qlen = deg
+    if design == 2 and nq0 > 0:
+        # FIR with nz = nq0 zeros of Q at z = -1 (low-pass Q): K = K0 + z^-m R, R of
+        # degree nz - 1, so that 1 - K A = z^-m Q still holds and d^j/dv^j (1 - K A) = 0
+        # at v = z^-1 = -1 for j < nz (a small linear system per update).
+        nz = nq0
+        kk = work[n + deg + 1 + m:n + deg + 1 + 2 * m + nz]
+        mx = work[n + deg + 1 + 2 * m + nz:n + deg + 1 + 2 * m + nz + nz * nz]
+        rhs = work[n + deg + 1 + 2 * m + nz + nz * nz:n + deg + 1 + 2 * m + 2 * nz + nz * nz]
+        for d in range(nz):
+            acc = 1.0 if d == 0 else 0.0
+            for j in range(d, m + deg):
+                c = 0.0
+                for i in range(m):
+                    if 0 <= j - i <= deg:
+                        c += kk[i] * apoly[j - i]
+                acc -= c * _dfact(j, d)
+            rhs[d] = acc
+            for r in range(nz):
+                acc = 0.0
+                for i in range(deg + 1):
+                    j = m + r + i
+                    if j >= d:
+                        acc += apoly[i] * _dfact(j, d)
+                mx[d * nz + r] = acc
+        _solve_small(mx, rhs, nz)
+        for r in range(nz):
+            kk[m + r] = rhs[r]
+        klen = m + nz
+        qlen = deg + nz
+    # B = (T - K A) shifted by m
+    for j in range(qlen):
+        idx = j + m
+        acc = tgt[idx] if idx <= deg else 0.0
+        for i in range(klen):
+            if 0 <= idx - i <= deg:
+                acc -= kk[i] * apoly[idx - i]
+        qnum[0, j] = acc
+
+
+@numba.njit(cache=True)
+def _q_coefficients_per_tone(x, n, m, design, nq0, alpha, apoly, qnum, qden, work, per_tone, aq, aqpoly):
+    """:func:`_q_coefficients` with per-tone alphas (``per_tone = 1``, else the shared alpha).
+
+    ``qnum[b, :]`` is the FIR numerator of block ``b`` (ascending z^-1); every IIR
+    block shares the per-tone denominators ``qden[i] = (-alpha x_i, alpha^2)``.
+    multi-Q: ``m`` blocks Q1 (b_{i-1} = (alpha^i - 1) a_i) then ``nq0`` blocks Q0
+    (b_i = (alpha^i - alpha^n) a_i); direct-Q: B_Q of ``K A + z^-m B_Q = A(alpha z^-1)``;
+    FIR: ``(1 - K A) / z^-m`` with ``K = [1/A]_m``.
+
+    ``per_tone = 1``: tone ``i`` has its own damping ``aq[i]``, ``A_Q = prod (1 - 2 aq_i
+    cos w_i z^-1 + aq_i^2 z^-2)`` (expanded into ``aqpoly``) replaces ``A(alpha z^-1)``:
+    ``z^-1 Q1 = 1 - A/A_Q`` (b_{i-1} = c_i - a_i, c_i the coefficients of A_Q) and
+    ``Q0 = 1 - k0 A/A_Q`` with ``k0 = prod aq_i`` (b_i = c_i - k0 a_i); both are exact
+    at every tone for any ``aq``. With equal ``aq_i = alpha`` this is the shared-alpha
+    filter (``per_tone = 0`` keeps that code path, bit for bit).
+    """
+    deg = 2 * n
+    _theta_from_x(x, n, work[:n], apoly)
+    if per_tone == 1:
+        _aq_poly(x, aq, n, aqpoly)
+        for i in range(n):
+            qden[i, 0] = -aq[i] * x[i]
+            qden[i, 1] = aq[i] * aq[i]
+    else:
+        for i in range(n):
+            qden[i, 0] = -alpha * x[i]
+            qden[i, 1] = alpha * alpha
+    qnum[:, :] = 0.0
+    if design == 0 and per_tone == 1:
+        k0 = 1.0
+        for i in range(n):
+            k0 *= aq[i]
+        for i in range(deg + 1):
+            if i >= 1:
+                for b in range(m):
+                    qnum[b, i - 1] = aqpoly[i] - apoly[i]
+            for b in range(m, m + nq0):
+                qnum[b, i] = aqpoly[i] - k0 * apoly[i]
+        return
+    if design == 0:
+        pw = 1.0
+        an = alpha ** n
+        for i in range(deg + 1):
+            if i >= 1:
+                for b in range(m):
+                    qnum[b, i - 1] = (pw - 1.0) * apoly[i]
+            for b in range(m, m + nq0):
+                qnum[b, i] = 0.0 if i == n else (pw - an) * apoly[i]
+            pw *= alpha
+        return
+    # target polynomial T: A(alpha z^-1) (direct) or 1 (FIR); K = first m terms of T/A
+    tgt = work[n:n + deg + 1 + m]
+    kk = work[n + deg + 1 + m:n + deg + 1 + 2 * m]
+    pw = 1.0
+    for i in range(deg + 1 + m):
+        tgt[i] = 0.0
+    for i in range(deg + 1):
+        if design == 1:
+            tgt[i] = aqpoly[i] if per_tone == 1 else apoly[i] * pw
+        else:
+            tgt[i] = 1.0 if i == 0 else 0.0
         pw *= alpha
     for j in range(m):
         acc = tgt[j]
@@ -389,6 +535,9 @@ def anbdo_step(state, y, u_prev):
     fcur = aux[2]       # current estimates (Hz)
     xq = aux[3]         # tones of Q while tracking (with lead)
     apw = aux[4]        # powers of the OE alpha
+    aqpoly = aux[5]     # A_Q with per-tone alphas
+    aq = aux[6]         # per-tone alphas of Q
+    atab = aux[7]       # table alpha_Q(f) (its first PI_ATAB entries)
     n = PI[PI_N]
     nn = 2 * n
     k = SI[SI_K]
@@ -630,10 +779,20 @@ def anbdo_step(state, y, u_prev):
     SI[SI_Q_CNT] += 1
     if SI[SI_Q_CNT] >= PI[PI_Q_UPDATE] or k == 0:
         SI[SI_Q_CNT] = 0
-        if tracking == 1 and P[P_LEAD] != 0.0:
+        per_tone = 1 if PI[PI_ATAB] > 0 else 0
+        lead = tracking == 1 and P[P_LEAD] != 0.0
+        if per_tone == 1:   # alpha_i from the table at the frequency Q is built for
+            for i in range(n):
+                fq = fcur[i] + P[P_LEAD] * vel[i] if lead else fcur[i]
+                aq[i] = _alpha_lookup(atab, P[P_ATAB_F0], P[P_ATAB_DF], fq, PI[PI_ATAB])
+        if lead:
             w_per_hz = 2.0 * math.pi / P[P_FS]
             for i in range(n):
                 xq[i] = 2.0 * math.cos((fcur[i] + P[P_LEAD] * vel[i]) * w_per_hz)
+        if per_tone == 1:
+            _q_coefficients_per_tone(xq if lead else x, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q],
+                                     apoly, qnum, qden, work, 1, aq, aqpoly)
+        elif lead:
             _q_coefficients(xq, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], apoly, qnum, qden,
                             work)
         else:
@@ -661,6 +820,9 @@ def anbdo_step(state, y, u_prev):
         log_gate[k] = S[S_GATE]
         log_trk[k, 0] = tracking
         log_trk[k, 1] = vmax
+        if PI[PI_ATAB] > 0:
+            for i in range(n):
+                log_trk[k, 2 + i] = aq[i]
     SI[SI_K] = k + 1
     return a
 
@@ -690,8 +852,9 @@ def with_delay(sos: np.ndarray, d: int) -> np.ndarray:
     return np.ascontiguousarray(sos if d == 0 else np.vstack([delay_rows(d), sos]))
 
 
-def make_state(*, P, PI, g_sos, m_sos, dm_sos, s0_sos, bp_sos, theta0, n_log):
-    """Fresh state tuple (order of :data:`STATE_FIELDS`)."""
+def make_state(*, P, PI, g_sos, m_sos, dm_sos, s0_sos, bp_sos, theta0, n_log, atab=None):
+    """Fresh state tuple (order of :data:`STATE_FIELDS`); ``atab``: per-tone alpha table
+    (``PI[PI_ATAB]`` entries; ``None`` for one shared alpha)."""
     n = int(PI[PI_N])
     m = int(PI[PI_M])
     nblk = int(PI[PI_NBLK])
@@ -702,6 +865,12 @@ def make_state(*, P, PI, g_sos, m_sos, dm_sos, s0_sos, bp_sos, theta0, n_log):
 
     nz = int(PI[PI_Q0]) if int(PI[PI_DESIGN]) == 2 else 0   # FIR: zeros of Q at z = -1
     L = nn + 1 + nz
+    # aux rows: drift rates (2), tones (Hz), tones of Q, OE alpha powers, A_Q, per-tone
+    # alphas, then the alpha table (row length covers it)
+    n_tab = int(PI[PI_ATAB]) if atab is not None else 0
+    aux = np.zeros((8, max(nn + 1, n_tab, 1)))
+    if n_tab > 0:
+        aux[7, :n_tab] = np.asarray(atab, dtype=float)
     return (
         np.asarray(P, dtype=float).copy(), np.asarray(PI, dtype=np.int64).copy(),
         np.zeros(NS_FLOAT), np.zeros(NS_INT, np.int64),
@@ -711,9 +880,9 @@ def make_state(*, P, PI, g_sos, m_sos, dm_sos, s0_sos, bp_sos, theta0, n_log):
         np.zeros((nblk, L)), np.zeros((n, 2)), np.zeros((nblk, L)), np.zeros((nblk, n, 2)),
         np.zeros(n), np.zeros(n), np.zeros(n), np.asarray(theta0, dtype=float).copy(),
         np.zeros(n + nn + 1 + 2 * m + 1 + 2 * nz + nz * nz), np.zeros(n),
-        np.zeros((5, nn + 1)),
+        aux,
         np.zeros((n_log, n)), np.zeros((n_log, n)), np.zeros(n_log), np.zeros(n_log),
-        np.zeros(n_log), np.zeros(n_log), np.zeros((n_log, 2)),
+        np.zeros(n_log), np.zeros(n_log), np.zeros((n_log, 2 + n)),
     )
 
 

@@ -39,7 +39,7 @@ from . import _anbdo_kernels as K
 from .base import KernelAlgorithm, LoopContext
 
 __all__ = ["ANBDOBase", "ANBDOMultiQ", "ANBDODirectQ", "ANBDOFir", "nominal_inverse",
-           "frequency_bias_table", "format_bias_table"]
+           "alpha_table", "frequency_bias_table", "format_bias_table"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -106,6 +106,89 @@ def _prefilter_sos(lo: float, hi: float, order: int, fs: float) -> np.ndarray:
     return np.ascontiguousarray(signal.butter(order, [lo, hi], btype="bandpass", fs=fs, output="sos"))
 
 
+def _single_tone_q(zi: np.ndarray, f_hz: float, alphas: np.ndarray, fs: float, m: int, nq0: int,
+                   design: str) -> np.ndarray:
+    """Frequency responses (rows: ``alphas``) of the one-tone Q at ``f_hz`` on ``zi = e^-jw``."""
+    x = 2.0 * math.cos(2.0 * math.pi * f_hz / fs)
+    a = alphas[:, None]
+    A = 1.0 - x * zi + zi * zi
+    AQ = 1.0 - a * x * zi + a * a * zi * zi
+    notch = A / AQ
+    if design == "direct":       # 1 - z^-m Q = K A / A_Q with K = [A_Q / A]_m (FIR)
+        t = np.stack([np.ones_like(alphas), -alphas * x, alphas * alphas], axis=1)
+        k = np.zeros((alphas.size, m))
+        for j in range(m):
+            acc = t[:, j] if j <= 2 else 0.0
+            if j >= 1:
+                acc = acc + x * k[:, j - 1]
+            if j >= 2:
+                acc = acc - k[:, j - 2]
+            k[:, j] = acc
+        kz = sum(k[:, j:j + 1] * zi ** j for j in range(m))
+        return (1.0 - kz * notch) / zi ** m
+    q1 = (1.0 - notch) / zi
+    return q1 ** m * (1.0 - a * notch) ** nq0
+
+
+@functools.lru_cache(maxsize=64)
+def _alpha_table_cached(gb, ga, fs, msos, m_delay, cb, ca, m, nq0, design, alpha_min, alpha_max,
+                        s_max_db, f_lo, f_hi, df, n_w):
+    w = np.linspace(1e-4, np.pi, int(n_w))
+    zi = np.exp(-1j * w)
+    _, hg = signal.freqz(np.array(gb), np.array(ga), worN=w)    # b holds the delay
+    _, hm = signal.sosfreqz(np.array(msos).reshape(-1, 6), worN=w)
+    hm = hm * zi ** m_delay
+    _, hc = signal.freqz(np.array(cb), np.array(ca), worN=w)
+    delta = hm * hg - zi ** m                      # Delta of Theorem 1 (nominal G, inverse M)
+    base = 1.0 + hg * hc                           # 1 + G C
+    n_a = max(2, int(round((alpha_max - alpha_min) / 0.0025)) + 1)
+    alphas = np.linspace(alpha_min, alpha_max, n_a)
+    freqs = np.arange(f_lo, f_hi + 0.5 * df, df)
+    peak_db = np.empty((freqs.size, n_a))
+    for j, f in enumerate(freqs):
+        q = _single_tone_q(zi, float(f), alphas, fs, m, nq0, design)
+        s = (1.0 - zi ** m * q) / (base + q * delta)
+        peak_db[j] = 20.0 * np.log10(np.max(np.abs(s), axis=1))
+    tab = np.empty(freqs.size)
+    for j in range(freqs.size):
+        ok = peak_db[j] <= s_max_db
+        if ok.all():
+            tab[j] = alpha_min
+            continue
+        bad = int(np.flatnonzero(~ok)[-1])      # largest alpha violating the bound
+        if bad == n_a - 1:
+            tab[j] = alpha_max
+            continue
+        p0, p1 = peak_db[j, bad], peak_db[j, bad + 1]   # p0 > s_max >= p1: interpolate
+        fr = (p0 - s_max_db) / (p0 - p1) if p0 != p1 else 1.0
+        tab[j] = alphas[bad] + fr * (alphas[bad + 1] - alphas[bad])
+    return float(freqs[0]), float(df), np.ascontiguousarray(tab), peak_db, alphas
+
+
+def alpha_table(nominal: DiscreteTF, controller: DiscreteTF, m_sos: np.ndarray, m_delay: int, *, m: int = 2,
+                q0_blocks: int = 1, design: str = "multi", alpha_min: float = 0.88, alpha_max: float = 0.93,
+                s_max_db: float = 4.0, f_lo: float = 40.0, f_hi: float = 110.0, df: float = 0.5,
+                n_w: int = 4000) -> tuple[float, float, np.ndarray]:
+    """Per-tone damping ``alpha(f)`` of the Q filter from the nominal model (build time).
+
+    For each tone frequency ``f`` of the grid and each ``alpha`` in ``[alpha_min, alpha_max]``
+    the nominal sensitivity of Fig. 2 with the one-tone Q of that tone,
+    ``S = (1 - z^-m Q) / (1 + G_n C + Q Delta)``, ``Delta = M G_n - z^-m`` (eq. 2 and
+    Theorem 1: the ``Q Delta`` term is what the model inverse leaves), is evaluated on
+    ``0 < w < pi``; ``alpha(f)`` is the smallest ``alpha`` (widest notch) whose peak
+    ``|S|`` stays below ``s_max_db`` (linear interpolation between the grid alphas;
+    ``alpha_max`` where no alpha meets the bound). Where ``|Delta|`` is small around ``f``
+    the bound is the waterbed of ``1 - z^-m Q`` alone and a wide notch is allowed; near
+    the 45.6 Hz and 98.5 Hz anti-resonances of the benchmark ``|Q Delta|`` grows with the
+    notch width and ``alpha`` goes to ``alpha_max``. Returns ``(f0, df, table)``.
+    """
+    f0, step, tab, _, _ = _alpha_table_cached(
+        _key(nominal.b), _key(nominal.a), float(nominal.fs), _key(m_sos), int(m_delay),
+        _key(controller.b), _key(controller.a), int(m), int(q0_blocks), str(design), float(alpha_min),
+        float(alpha_max), float(s_max_db), float(f_lo), float(f_hi), float(df), int(n_w))
+    return f0, step, tab.copy()
+
+
 def _default_init_hz(n: int, lo: float = 50.0, hi: float = 95.0) -> tuple[float, ...]:
     step = (hi - lo) / n
     return tuple(lo + step * (i + 0.5) for i in range(n))
@@ -119,7 +202,15 @@ class ANBDOBase(KernelAlgorithm):
     defaults: dict[str, Any] = {
         "n": 1,                    # number of tones
         "m": 2,                    # delay compensated by Q (plant delay of the inverse)
-        "alpha": 0.93,             # Q-filter damping
+        "alpha": 0.93,             # Q-filter damping (shared by the tones)
+        # per-tone damping alpha_i = alpha(f_i) from a table built from the nominal model
+        # (see alpha_table): in [alpha_min, alpha_max], the smallest alpha keeping the peak
+        # nominal sensitivity below alpha_s_max_db. 0 means "= alpha"; alpha_min =
+        # alpha_max (the default) is the shared-alpha filter.
+        "alpha_min": 0.0,
+        "alpha_max": 0.0,
+        "alpha_s_max_db": 4.0,
+        "alpha_table_df_hz": 0.5,
         "q0_blocks": 1,            # Q0 blocks (multi-Q)
         "q_gain": 1.0,             # static gain ahead of Q
         "q_update": 1,             # recompute Q every q_update samples
@@ -203,6 +294,14 @@ class ANBDOBase(KernelAlgorithm):
             raise ConfigError(where, "m", f"m >= 1, got {p['m']}")
         if not 0.0 < p["alpha"] < 1.0:
             raise ConfigError(where, "alpha", f"0 < alpha < 1, got {p['alpha']}")
+        for key in ("alpha_min", "alpha_max"):
+            if not 0.0 <= p[key] < 1.0:
+                raise ConfigError(where, key, f"0 (= alpha) or in (0, 1), got {p[key]}")
+        lo, hi = self.alpha_range()
+        if lo > hi:
+            raise ConfigError(where, "alpha_min", f"alpha_min <= alpha_max, got {lo} > {hi}")
+        if p["alpha_table_df_hz"] <= 0.0:
+            raise ConfigError(where, "alpha_table_df_hz", f"> 0, got {p['alpha_table_df_hz']}")
         if p["paa"] not in K.PAAS:
             raise ConfigError(where, "paa", f"one of {', '.join(K.PAAS)}, got {p['paa']!r}")
         if p["q0_blocks"] < 0 or (self.design != "multi" and p["q0_blocks"] != 0):
@@ -218,6 +317,11 @@ class ANBDOBase(KernelAlgorithm):
         if p["q_update"] < 1:
             raise ConfigError(where, "q_update", f">= 1, got {p['q_update']}")
 
+    def alpha_range(self) -> tuple[float, float]:
+        """``(alpha_min, alpha_max)`` of the per-tone damping (0 stands for ``alpha``)."""
+        p = self.params
+        return (float(p["alpha_min"] or p["alpha"]), float(p["alpha_max"] or p["alpha"]))
+
     # ------------------------------------------------------------------------------------------
     def build(self, context: LoopContext):
         p = self.params
@@ -226,6 +330,7 @@ class ANBDOBase(KernelAlgorithm):
         nom = context.nominal
         m_sos, m_delay, self.inverse_origin = nominal_inverse(nom, m, p["inverse"], p["inverse_file"],
                                                               p["inverse_dc_leak"])
+        m_sos_raw = m_sos
         m_sos = K.with_delay(m_sos, m_delay)
         g_sos = K.with_delay(nom.sos, nom.delay - 1)        # u(k-1) is the input
         dm_sos = K.delay_rows(m - 1)                         # u(k-1) -> u(k-m)
@@ -303,8 +408,20 @@ class ANBDOBase(KernelAlgorithm):
         PI[K.PI_TRACK_ON] = int(round(p["track_on_s"] * fs))
         PI[K.PI_TRACK_OFF] = samples("track_off_s")
         PI[K.PI_PERSIST] = int(round(p["persist_s"] * fs))
+        a_lo, a_hi = self.alpha_range()
+        atab = None
+        self.alpha_table = None
+        if a_lo < a_hi and self.design != "fir":
+            f0, df, atab = alpha_table(nom, ctrl, m_sos_raw, m_delay, m=m, q0_blocks=nq0, design=self.design,
+                                       alpha_min=a_lo, alpha_max=a_hi, s_max_db=float(p["alpha_s_max_db"]),
+                                       f_lo=float(p["band_lo_hz"]), f_hi=float(p["band_hi_hz"]),
+                                       df=float(p["alpha_table_df_hz"]))
+            P[K.P_ATAB_F0] = f0
+            P[K.P_ATAB_DF] = df
+            PI[K.PI_ATAB] = atab.size
+            self.alpha_table = (f0 + df * np.arange(atab.size), atab.copy())
         state = K.make_state(P=P, PI=PI, g_sos=g_sos, m_sos=m_sos, dm_sos=dm_sos, s0_sos=s0_sos,
-                             bp_sos=bp_sos, theta0=theta0, n_log=int(context.n_samples))
+                             bp_sos=bp_sos, theta0=theta0, n_log=int(context.n_samples), atab=atab)
         return K.anbdo_step, state
 
     # ------------------------------------------------------------------------------------------
@@ -324,6 +441,8 @@ class ANBDOBase(KernelAlgorithm):
             "detected": self._field("log_det")[:k].copy(),
             "gate": self._field("log_gate")[:k].copy(),
             "tracking": self._field("log_trk")[:k, 0].copy(),   # rule (iii) active
+            "alpha_q": (self._field("log_trk")[:k, 2:].copy() if self.alpha_table is not None else
+                        np.full((k, int(self.params["n"])), float(self.params["alpha"]))),  # per tone
             "drift_hz_s": self._field("log_trk")[:k, 1].copy(), # largest |d f_hat / dt|
             "final_freq_hz": freq[-1].copy() if k else np.full(int(self.params["n"]), np.nan),
             "final_theta": self._field("theta").copy(),
@@ -353,11 +472,21 @@ class ANBDOMultiQ(ANBDOBase):
     # alphas keep the robustness term |Q (G M - z^-m)/(1 + G C)| next to the 98.5 Hz
     # anti-resonance (|G M - z^-m| ~ 1.7) as small as with Q0 for every tone set in 50-95 Hz.
     q0_free_alpha = {1: 0.955, 2: 0.97, 3: 0.975}
+    # One tone with one Q0 block: per-tone damping alpha(f) in [0.88, alpha] from the
+    # nominal model (alpha_table: peak nominal |S| <= 5 dB, 0.5 dB under the
+    # own-model MA bound). Tones away from the 45.6 Hz
+    # and 98.5 Hz anti-resonances get a wider notch (more of the broadband noise in the
+    # tone's PSD bin is removed); next to them alpha stays 0.93. Not used for two or
+    # three tones: the one-tone table misses the interaction of the notches (wider notches
+    # next to a 95 Hz tone cost DA and raise MA above the level-2/3 bounds).
+    per_tone_alpha = {1: {"alpha_min": 0.88, "alpha_s_max_db": 5.0}}
 
     def derived_defaults(self, params: dict[str, Any]) -> dict[str, Any]:
         out = super().derived_defaults(params)
         if int(params["q0_blocks"]) == 0 and int(params["n"]) in self.q0_free_alpha:
             out["alpha"] = self.q0_free_alpha[int(params["n"])]
+        if int(params["q0_blocks"]) == 1:
+            out.update(self.per_tone_alpha.get(int(params["n"]), {}))
         return out
 
 
