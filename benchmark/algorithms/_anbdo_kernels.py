@@ -279,11 +279,13 @@ def _q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work):
     FIR: ``(1 - K A) / z^-m`` with ``K = [1/A]_m``.
     """
     deg = 2 * n
-    _theta_from_x(x, n, work[:n], apoly)
+    _theta_from_x(x, n, work, apoly)   # work[:n] (no view)
     for i in range(n):
         qden[i, 0] = -alpha * x[i]
         qden[i, 1] = alpha * alpha
-    qnum[:, :] = 0.0
+    for b in range(qnum.shape[0]):     # qnum[:, :] = 0 without a view
+        for j in range(qnum.shape[1]):
+            qnum[b, j] = 0.0
     if design == 0:
         pw = 1.0
         an = alpha ** n
@@ -368,7 +370,7 @@ def _q_coefficients_per_tone(x, n, m, design, nq0, alpha, apoly, qnum, qden, wor
     filter (``per_tone = 0`` keeps that code path, bit for bit).
     """
     deg = 2 * n
-    _theta_from_x(x, n, work[:n], apoly)
+    _theta_from_x(x, n, work, apoly)   # work[:n] (no view)
     if per_tone == 1:
         _aq_poly(x, aq, n, aqpoly)
         for i in range(n):
@@ -378,7 +380,9 @@ def _q_coefficients_per_tone(x, n, m, design, nq0, alpha, apoly, qnum, qden, wor
         for i in range(n):
             qden[i, 0] = -alpha * x[i]
             qden[i, 1] = alpha * alpha
-    qnum[:, :] = 0.0
+    for b in range(qnum.shape[0]):     # qnum[:, :] = 0 without a view
+        for j in range(qnum.shape[1]):
+            qnum[b, j] = 0.0
     if design == 0 and per_tone == 1:
         k0 = 1.0
         for i in range(n):
@@ -530,14 +534,18 @@ def anbdo_step(state, y, u_prev):
     (P, PI, S, SI, g_sos, g_st, m_sos, m_st, dm_sos, dm_st, s0_sos, s0_st, bp_sos, bp_st,
      theta, F, wh, eh, x, apoly, qnum, qden, qx, qy, phi, fphi, phic, thc, work, xref,
      aux, log_f, log_th, log_stage, log_lam, log_det, log_gate, log_trk) = state
-    vel = aux[0]        # drift rate of the estimates (Hz/s), fast EMA
-    vslow = aux[1]      # ... slow EMA (tracking-off test)
-    fcur = aux[2]       # current estimates (Hz)
-    xq = aux[3]         # tones of Q while tracking (with lead)
-    apw = aux[4]        # powers of the OE alpha
-    aqpoly = aux[5]     # A_Q with per-tone alphas
-    aq = aux[6]         # per-tone alphas of Q
-    atab = aux[7]       # table alpha_Q(f) (its first PI_ATAB entries)
+    # The rows of aux are indexed in place, aux[r, i], not bound to row views: every array
+    # variable costs numba an atomic reference-count pair per call (about 10 ns each), and
+    # these eight were a large share of the per-sample cost. Rows passed to a helper are
+    # taken at the call.
+    #   aux[0] vel     drift rate of the estimates (Hz/s), fast EMA
+    #   aux[1] vslow   ... slow EMA (tracking-off test)
+    #   aux[2] fcur    current estimates (Hz)
+    #   aux[3] xq      tones of Q while tracking (with lead)
+    #   aux[4] apw     powers of the OE alpha
+    #   aux[5] aqpoly  A_Q with per-tone alphas
+    #   aux[6] aq      per-tone alphas of Q
+    #   aux[7] atab    table alpha_Q(f) (its first PI_ATAB entries)
     n = PI[PI_N]
     nn = 2 * n
     k = SI[SI_K]
@@ -599,8 +607,8 @@ def anbdo_step(state, y, u_prev):
         S[S_EW2] = S[S_EW]
         for i in range(n):
             xref[i] = x[i]
-            vel[i] = 0.0
-            vslow[i] = 0.0
+            aux[0, i] = 0.0
+            aux[1, i] = 0.0
         SI[SI_TRACK] = 0
         SI[SI_TRACK_CNT] = 0
         SI[SI_PERSIST_CNT] = 0
@@ -608,9 +616,9 @@ def anbdo_step(state, y, u_prev):
     # --- parameter adaptation ----------------------------------------------------------------
     alpha = S[S_ALPHA_PAA]
     stage = SI[SI_STAGE]
-    apw[0] = 1.0
+    aux[4, 0] = 1.0
     for i in range(1, nn + 1):
-        apw[i] = apw[i - 1] * alpha
+        aux[4, i] = aux[4, i - 1] * alpha
     if det == 1 and PI[PI_ADAPT] == 1 and stage > 0:
         lam = S[S_LAMBDA]
         if stage == 1:      # RLS on A(q^-1) w, eqs. (24)-(26)
@@ -622,12 +630,12 @@ def anbdo_step(state, y, u_prev):
                 eps -= phi[i] * theta[i]
         else:               # output-error PAA with fixed compensator, eqs. (27)-(29)
             for i in range(1, n):
-                phic[i - 1] = apw[i] * eh[i] + apw[nn - i] * eh[nn - i]
+                phic[i - 1] = aux[4, i] * eh[i] + aux[4, nn - i] * eh[nn - i]
                 phi[i - 1] = wh[i] + wh[nn - i] - phic[i - 1]
-            an = apw[n]
+            an = aux[4, n]
             phi[n - 1] = wh[n] - an * eh[n]
             phic[n - 1] = an * eh[n]
-            a2n = apw[nn]
+            a2n = aux[4, nn]
             eo = wh[0] + wh[nn] - a2n * eh[nn]
             for i in range(n):
                 eo += phi[i] * theta[i]
@@ -663,9 +671,9 @@ def anbdo_step(state, y, u_prev):
         to_hz = P[P_FS] / (2.0 * math.pi)
         for i in range(n):
             fi = math.acos(min(2.0, max(-2.0, x[i])) / 2.0) * to_hz
-            vel[i] += P[P_C_VEL] * ((fi - fcur[i]) * P[P_FS] - vel[i])
-            vslow[i] += P[P_C_VEL_OFF] * (vel[i] - vslow[i])
-            fcur[i] = fi
+            aux[0, i] += P[P_C_VEL] * ((fi - aux[2, i]) * P[P_FS] - aux[0, i])
+            aux[1, i] += P[P_C_VEL_OFF] * (aux[0, i] - aux[1, i])
+            aux[2, i] = fi
         if stage == 2:
             S[S_ALPHA_PAA] = P[P_ALPHA_PAA1] - P[P_ALPHA_RATE] * (P[P_ALPHA_PAA1] - alpha)
             for i in range(n):
@@ -676,15 +684,15 @@ def anbdo_step(state, y, u_prev):
             _project(theta, n, x, P[P_X_LO], P[P_X_HI], apoly)
         to_hz = P[P_FS] / (2.0 * math.pi)
         for i in range(n):
-            fcur[i] = math.acos(min(2.0, max(-2.0, x[i])) / 2.0) * to_hz
-            vel[i] = 0.0
-            vslow[i] = 0.0
+            aux[2, i] = math.acos(min(2.0, max(-2.0, x[i])) / 2.0) * to_hz
+            aux[0, i] = 0.0
+            aux[1, i] = 0.0
 
     # --- a posteriori OE-form error e = A(theta)/A(theta, alpha) w (monitor and OE history) ----
-    e = wh[0] + wh[nn] - apw[nn] * eh[nn]
+    e = wh[0] + wh[nn] - aux[4, nn] * eh[nn]
     for i in range(1, n):
-        e += theta[i - 1] * (wh[i] + wh[nn - i] - apw[i] * eh[i] - apw[nn - i] * eh[nn - i])
-    e += theta[n - 1] * (wh[n] - apw[n] * eh[n])
+        e += theta[i - 1] * (wh[i] + wh[nn - i] - aux[4, i] * eh[i] - aux[4, nn - i] * eh[nn - i])
+    e += theta[n - 1] * (wh[n] - aux[4, n] * eh[n])
     for j in range(nn, 1, -1):
         eh[j] = eh[j - 1]
     eh[1] = e
@@ -699,8 +707,8 @@ def anbdo_step(state, y, u_prev):
     vmax = 0.0
     vsmax = 0.0
     for i in range(n):
-        vmax = max(vmax, abs(vel[i]))
-        vsmax = max(vsmax, abs(vslow[i]))
+        vmax = max(vmax, abs(aux[0, i]))
+        vsmax = max(vsmax, abs(aux[1, i]))
     if det == 1 and PI[PI_ADAPT] == 1 and SI[SI_STAGE] > 0 and PI[PI_TRACK_ON] > 0:
         # rule (iii): the estimates drift steadily -> tracking (RLS, lambda_track < 1)
         stage = SI[SI_STAGE]
@@ -783,17 +791,17 @@ def anbdo_step(state, y, u_prev):
         lead = tracking == 1 and P[P_LEAD] != 0.0
         if per_tone == 1:   # alpha_i from the table at the frequency Q is built for
             for i in range(n):
-                fq = fcur[i] + P[P_LEAD] * vel[i] if lead else fcur[i]
-                aq[i] = _alpha_lookup(atab, P[P_ATAB_F0], P[P_ATAB_DF], fq, PI[PI_ATAB])
+                fq = aux[2, i] + P[P_LEAD] * aux[0, i] if lead else aux[2, i]
+                aux[6, i] = _alpha_lookup(aux[7], P[P_ATAB_F0], P[P_ATAB_DF], fq, PI[PI_ATAB])
         if lead:
             w_per_hz = 2.0 * math.pi / P[P_FS]
             for i in range(n):
-                xq[i] = 2.0 * math.cos((fcur[i] + P[P_LEAD] * vel[i]) * w_per_hz)
+                aux[3, i] = 2.0 * math.cos((aux[2, i] + P[P_LEAD] * aux[0, i]) * w_per_hz)
         if per_tone == 1:
-            _q_coefficients_per_tone(xq if lead else x, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q],
-                                     apoly, qnum, qden, work, 1, aq, aqpoly)
+            _q_coefficients_per_tone(aux[3] if lead else x, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0],
+                                     P[P_ALPHA_Q], apoly, qnum, qden, work, 1, aux[6], aux[5])
         elif lead:
-            _q_coefficients(xq, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], apoly, qnum, qden,
+            _q_coefficients(aux[3], n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], apoly, qnum, qden,
                             work)
         else:
             _q_coefficients(x, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], apoly, qnum, qden,
@@ -812,7 +820,7 @@ def anbdo_step(state, y, u_prev):
     # --- logs ---------------------------------------------------------------------------------
     if k < PI[PI_NLOG]:
         for i in range(n):
-            log_f[k, i] = fcur[i]
+            log_f[k, i] = aux[2, i]
             log_th[k, i] = theta[i]
         log_stage[k] = SI[SI_STAGE]
         log_lam[k] = S[S_LAMBDA]
@@ -822,7 +830,7 @@ def anbdo_step(state, y, u_prev):
         log_trk[k, 1] = vmax
         if PI[PI_ATAB] > 0:
             for i in range(n):
-                log_trk[k, 2 + i] = aq[i]
+                log_trk[k, 2 + i] = aux[6, i]
     SI[SI_K] = k + 1
     return a
 
