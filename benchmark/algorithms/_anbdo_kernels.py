@@ -278,7 +278,6 @@ def _q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work):
     (b_i = (alpha^i - alpha^n) a_i); direct-Q: B_Q of ``K A + z^-m B_Q = A(alpha z^-1)``;
     FIR: ``(1 - K A) / z^-m`` with ``K = [1/A]_m``.
     """
-    deg = 2 * n
     _theta_from_x(x, n, work, apoly)   # work[:n] (no view)
     for i in range(n):
         qden[i, 0] = -alpha * x[i]
@@ -287,69 +286,9 @@ def _q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work):
         for j in range(qnum.shape[1]):
             qnum[b, j] = 0.0
     if design == 0:
-        pw = 1.0
-        an = alpha ** n
-        for i in range(deg + 1):
-            if i >= 1:
-                for b in range(m):
-                    qnum[b, i - 1] = (pw - 1.0) * apoly[i]
-            for b in range(m, m + nq0):
-                qnum[b, i] = 0.0 if i == n else (pw - an) * apoly[i]
-            pw *= alpha
-        return
-    # target polynomial T: A(alpha z^-1) (direct) or 1 (FIR); K = first m terms of T/A
-    tgt = work[n:n + deg + 1 + m]
-    kk = work[n + deg + 1 + m:n + deg + 1 + 2 * m]
-    pw = 1.0
-    for i in range(deg + 1 + m):
-        tgt[i] = 0.0
-    for i in range(deg + 1):
-        tgt[i] = apoly[i] * pw if design == 1 else (1.0 if i == 0 else 0.0)
-        pw *= alpha
-    for j in range(m):
-        acc = tgt[j]
-        for i in range(1, min(j, deg) + 1):
-            acc -= apoly[i] * kk[j - i]
-        kk[j] = acc
-    klen = m
-    qlen = deg
-    if design == 2 and nq0 > 0:
-        # FIR with nz = nq0 zeros of Q at z = -1 (low-pass Q): K = K0 + z^-m R, R of
-        # degree nz - 1, so that 1 - K A = z^-m Q still holds and d^j/dv^j (1 - K A) = 0
-        # at v = z^-1 = -1 for j < nz (a small linear system per update).
-        nz = nq0
-        kk = work[n + deg + 1 + m:n + deg + 1 + 2 * m + nz]
-        mx = work[n + deg + 1 + 2 * m + nz:n + deg + 1 + 2 * m + nz + nz * nz]
-        rhs = work[n + deg + 1 + 2 * m + nz + nz * nz:n + deg + 1 + 2 * m + 2 * nz + nz * nz]
-        for d in range(nz):
-            acc = 1.0 if d == 0 else 0.0
-            for j in range(d, m + deg):
-                c = 0.0
-                for i in range(m):
-                    if 0 <= j - i <= deg:
-                        c += kk[i] * apoly[j - i]
-                acc -= c * _dfact(j, d)
-            rhs[d] = acc
-            for r in range(nz):
-                acc = 0.0
-                for i in range(deg + 1):
-                    j = m + r + i
-                    if j >= d:
-                        acc += apoly[i] * _dfact(j, d)
-                mx[d * nz + r] = acc
-        _solve_small(mx, rhs, nz)
-        for r in range(nz):
-            kk[m + r] = rhs[r]
-        klen = m + nz
-        qlen = deg + nz
-    # B = (T - K A) shifted by m
-    for j in range(qlen):
-        idx = j + m
-        acc = tgt[idx] if idx <= deg else 0.0
-        for i in range(klen):
-            if 0 <= idx - i <= deg:
-                acc -= kk[i] * apoly[idx - i]
-        qnum[0, j] = acc
+        _multi_q_numerators(n, m, nq0, alpha, apoly, qnum)
+    else:
+        _diophantine_numerator(n, m, design, nq0, alpha, apoly, qnum, work, 0, apoly)
 
 
 @numba.njit(cache=True)
@@ -395,16 +334,35 @@ def _q_coefficients_per_tone(x, n, m, design, nq0, alpha, apoly, qnum, qden, wor
                 qnum[b, i] = aqpoly[i] - k0 * apoly[i]
         return
     if design == 0:
-        pw = 1.0
-        an = alpha ** n
-        for i in range(deg + 1):
-            if i >= 1:
-                for b in range(m):
-                    qnum[b, i - 1] = (pw - 1.0) * apoly[i]
-            for b in range(m, m + nq0):
-                qnum[b, i] = 0.0 if i == n else (pw - an) * apoly[i]
-            pw *= alpha
-        return
+        _multi_q_numerators(n, m, nq0, alpha, apoly, qnum)
+    else:
+        _diophantine_numerator(n, m, design, nq0, alpha, apoly, qnum, work, per_tone, aqpoly)
+
+
+@numba.njit(cache=True)
+def _multi_q_numerators(n, m, nq0, alpha, apoly, qnum):
+    """Shared-alpha multi-Q numerators: Q1 b_{i-1} = (alpha^i - 1) a_i, Q0 b_i = (alpha^i - alpha^n) a_i."""
+    deg = 2 * n
+    pw = 1.0
+    an = alpha ** n
+    for i in range(deg + 1):
+        if i >= 1:
+            for b in range(m):
+                qnum[b, i - 1] = (pw - 1.0) * apoly[i]
+        for b in range(m, m + nq0):
+            qnum[b, i] = 0.0 if i == n else (pw - an) * apoly[i]
+        pw *= alpha
+
+
+@numba.njit(cache=True)
+def _diophantine_numerator(n, m, design, nq0, alpha, apoly, qnum, work, per_tone, aqpoly):
+    """Direct-Q (``design = 1``) or FIR (``design = 2``) numerator ``qnum[0]``.
+
+    The target ``T`` is ``A_Q`` (``aqpoly`` when ``per_tone = 1``, else ``A(alpha z^-1)``)
+    for direct-Q and 1 for FIR; ``K`` is the first ``m`` terms of ``T/A`` and
+    ``B = (T - K A) / z^-m``.
+    """
+    deg = 2 * n
     # target polynomial T: A(alpha z^-1) (direct) or 1 (FIR); K = first m terms of T/A
     tgt = work[n:n + deg + 1 + m]
     kk = work[n + deg + 1 + m:n + deg + 1 + 2 * m]
