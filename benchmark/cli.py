@@ -120,7 +120,7 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_inverse(args) -> int:
-    from .gipsa import load_mat_vector
+    from .config import load_mat_vector
     from .inverse import InverseDesign, design_nominal_inverse, format_report, inverse_report
     from .registry import load_plant
 

@@ -18,20 +18,32 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+import numpy as np
+
 from .errors import ConfigError
 
-__all__ = ["REPO_ROOT", "data_dir", "read_toml", "Table"]
+__all__ = ["REPO_ROOT", "PACKAGE_DATA", "data_dir", "read_toml", "load_mat_vector", "Table"]
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+PACKAGE_DATA = Path(__file__).resolve().parent / "data"
+"""Where an installed wheel holds the ``plants`` and ``scenarios`` folders of the repository."""
+
+_DATA_ENV = {"plants": "ARB_PLANTS_DIR", "scenarios": "ARB_SCENARIOS_DIR"}
 
 
 def data_dir(kind: str) -> Path:
     """Folder of the ``plants`` or ``scenarios`` definitions.
 
-    ``ARB_PLANTS_DIR`` / ``ARB_SCENARIOS_DIR`` override the repository folders.
+    ``ARB_PLANTS_DIR`` / ``ARB_SCENARIOS_DIR`` override it. Otherwise an installed wheel
+    uses the copies packaged as ``benchmark/data/<kind>`` (the build maps the repository's
+    top-level folders there), and a source checkout or editable install the repository's
+    top-level ``plants/`` and ``scenarios/``.
     """
-    env = {"plants": "ARB_PLANTS_DIR", "scenarios": "ARB_SCENARIOS_DIR"}[kind]
-    return Path(os.environ.get(env, REPO_ROOT / kind))
+    env = os.environ.get(_DATA_ENV[kind])
+    if env:
+        return Path(env)
+    packaged = PACKAGE_DATA / kind
+    return packaged if packaged.is_dir() else REPO_ROOT / kind
 
 
 def read_toml(path: Path) -> "Table":
@@ -136,3 +148,28 @@ class Table:
                 raise self.error(f"{key}[{i}]", "expected a table")
             out.append(Table(v, self.source, f"{self.field(key)}[{i}]"))
         return out
+
+
+def load_mat_vector(path: Path, variable: str, *, length: int | None = None) -> np.ndarray:
+    """Read one finite numeric vector from a MATLAB file, with one-line errors."""
+    import scipy.io
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(path, "(file)", "file not found")
+    try:
+        data = scipy.io.loadmat(str(path))
+    except Exception as exc:  # scipy raises several types for corrupt files
+        raise ConfigError(path, "(file)", f"a readable MATLAB file ({type(exc).__name__}: {exc})") from None
+    if variable not in data:
+        found = sorted(k for k in data if not k.startswith("__"))
+        raise ConfigError(path, variable, f"variable missing (found: {', '.join(found) or 'none'})")
+    arr = np.asarray(data[variable])
+    if not np.issubdtype(arr.dtype, np.number) or arr.size == 0:
+        raise ConfigError(path, variable, "a non-empty numeric array")
+    arr = arr.astype(float).ravel()
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(path, variable, "finite values (found NaN or Inf)")
+    if length is not None and arr.size != length:
+        raise ConfigError(path, variable, f"{length} values, found {arr.size}")
+    return arr

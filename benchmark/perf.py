@@ -95,7 +95,7 @@ def python_control_loop(plant: Plant, algorithm_factory, y_ext: np.ndarray) -> d
     import control as ct
 
     algo = algorithm_factory()
-    algo.reset(LoopContext(plant.fs, y_ext.size, plant.nominal, plant.controller, plant.input_limit, 0))
+    algo.reset(plant.loop_context(y_ext.size, 0))
     step_fn, state = algo.kernel()
     shapes = [s.shape for s in state]
     sizes = [s.size for s in state]
@@ -104,8 +104,9 @@ def python_control_loop(plant: Plant, algorithm_factory, y_ext: np.ndarray) -> d
     lim = plant.input_limit
 
     def unpack(x):
-        return tuple(np.array(x[offsets[i]:offsets[i + 1]], dtype=dtypes[i]).reshape(shapes[i])
-                     for i in range(len(state)))
+        arrays = tuple(np.array(x[offsets[i]:offsets[i + 1]], dtype=dtypes[i]).reshape(shapes[i])
+                       for i in range(len(state)))
+        return type(state)(*arrays) if hasattr(state, "_fields") else arrays   # named-tuple states
 
     def pack(st):
         return np.concatenate([s.ravel().astype(float) for s in st]) if st else np.zeros(0)
@@ -113,12 +114,12 @@ def python_control_loop(plant: Plant, algorithm_factory, y_ext: np.ndarray) -> d
     # algorithm state + the previous applied control
     def updfcn(t, x, u, params):
         st = unpack(x[:-1])
-        a = step_fn(st, float(u[0]), float(x[-1]))
+        a = step_fn(st, int(round(t * plant.fs)), float(u[0]), float(x[-1]))
         return np.concatenate([pack(st), [min(max(a, -lim), lim)]])
 
     def outfcn(t, x, u, params):
         st = unpack(x[:-1])
-        return np.array([min(max(step_fn(st, float(u[0]), float(x[-1])), -lim), lim)])
+        return np.array([min(max(step_fn(st, int(round(t * plant.fs)), float(u[0]), float(x[-1])), -lim), lim)])
 
     dt = 1.0 / plant.fs
     x0 = np.concatenate([pack(state), [0.0]])
@@ -153,7 +154,7 @@ def interpreted_us_per_sample(algorithm: str, level: int, samples: int, plant_da
 # ------------------------------------------------------------------------------------------
 # synthetic harmonic recursion (stands in for the HDD loop until that plant exists)
 @numba.njit(cache=True)
-def harmonic_afc_step(state, y, u_prev):
+def harmonic_afc_step(state, k, y, u_prev):
     """Adaptive feedforward of H harmonics: oscillators, phase-compensated LMS, 2H parameters.
 
     ``state = (osc (H, 2), theta (H, 2), comp (H, 2) plant response re/im, par [mu])``.

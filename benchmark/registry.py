@@ -4,7 +4,10 @@
   and classes decorated with :func:`register_algorithm` are listed by name, so adding
   an algorithm is adding one file. Packages outside this one can register theirs
   through the entry-point group ``arb_bench.algorithms``.
-* Plants: TOML files in ``plants/`` (``[plant].name``), built by a named builder.
+* Plants: TOML files in ``plants/`` (``[plant].name``), each built by the builder it
+  names (``[plant].builder``): a function of a module in :mod:`benchmark.plants`
+  decorated with :func:`register_plant_builder` (modules there are imported on first
+  use; other packages can register theirs through ``arb_bench.plants``).
 * Suites: TOML files in ``scenarios/``.
 
 Unknown names raise :class:`~benchmark.errors.UnknownNameError`, one line listing the
@@ -16,6 +19,7 @@ import importlib
 import pkgutil
 from importlib import metadata
 from pathlib import Path
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from .config import data_dir, read_toml
@@ -26,11 +30,15 @@ if TYPE_CHECKING:  # pragma: no cover
     from .plant import Plant
 
 __all__ = ["register_algorithm", "algorithm_names", "algorithm_class", "make_algorithm",
-           "plant_names", "load_plant", "suite_names", "DEFAULT_PLANT", "PLANT_BUILDERS"]
+           "register_plant_builder", "plant_builder_names", "plant_names", "plant_file", "load_plant",
+           "suite_names", "DEFAULT_PLANT"]
 
 _ALGORITHMS: dict[str, type] = {}
+_PLANT_BUILDERS: dict[str, Callable[..., "Plant"]] = {}
 _DISCOVERED = False
+_PLANTS_DISCOVERED = False
 DEFAULT_PLANT = "gipsa-active-suspension"
+"""Plant of ``run`` when neither the suite nor ``--plant`` names one."""
 
 
 def register_algorithm(cls: type) -> type:
@@ -78,10 +86,46 @@ def make_algorithm(name: str, **params: Any) -> "Algorithm":
     return algorithm_class(name)(**params)
 
 
+def register_plant_builder(name: str) -> Callable:
+    """Function decorator: register a plant builder ``build(spec, data_dir=None, *, own_model=False)``."""
+
+    def decorate(fn: Callable) -> Callable:
+        other = _PLANT_BUILDERS.get(name)
+        if other is not None and other is not fn:
+            raise TypeError(f"plant builder '{name}' registered twice ({other.__qualname__}, {fn.__qualname__})")
+        _PLANT_BUILDERS[name] = fn
+        return fn
+
+    return decorate
+
+
+def _discover_plants() -> None:
+    global _PLANTS_DISCOVERED
+    if _PLANTS_DISCOVERED:
+        return
+    _PLANTS_DISCOVERED = True
+    from . import plants
+
+    for mod in pkgutil.iter_modules(plants.__path__):
+        if not mod.name.startswith("_") and mod.name != "common":
+            importlib.import_module(f"{plants.__name__}.{mod.name}")
+    for ep in metadata.entry_points(group="arb_bench.plants"):
+        ep.load()
+
+
+def plant_builder_names() -> list[str]:
+    """Names of the registered plant builders."""
+    _discover_plants()
+    return sorted(_PLANT_BUILDERS)
+
+
 def _plant_files() -> dict[str, Path]:
     out = {}
     for path in sorted(data_dir("plants").glob("*.toml")):
         name = read_toml(path).table("plant").get("name", str)
+        if name in out:
+            raise read_toml(path).table("plant").error("name", f"a unique plant name, '{name}' is "
+                                                               f"also defined in {out[name]}")
         out[name] = path
     return out
 
@@ -91,29 +135,26 @@ def plant_names() -> list[str]:
     return sorted(_plant_files())
 
 
-def _gipsa_builder(spec, data, own_model=False):
-    from .gipsa import build_gipsa
-
-    return build_gipsa(spec, data, own_model=own_model)
-
-
-PLANT_BUILDERS = {"gipsa": _gipsa_builder}
-"""Builder name (``[plant].builder`` in a plant file) -> function(spec, data_dir, own_model=False) -> Plant."""
+def plant_file(name: str) -> Path:
+    """Definition file of the plant ``name``."""
+    files = _plant_files()
+    if name not in files:
+        raise UnknownNameError("plant", name, files)
+    return files[name]
 
 
 def load_plant(name: str = DEFAULT_PLANT, data_dir_: str | None = None, *, own_model: bool = False) -> "Plant":
     """Build the plant ``name``; ``data_dir_`` points at official model files, if any.
 
-    ``own_model=True`` builds the project's own model even when official files are set.
+    ``own_model=True`` builds the project's own model even when official files are set
+    (builders without official files ignore both).
     """
-    files = _plant_files()
-    if name not in files:
-        raise UnknownNameError("plant", name, files)
-    spec = read_toml(files[name])
+    spec = read_toml(plant_file(name))
     builder = spec.table("plant").get("builder", str)
-    if builder not in PLANT_BUILDERS:
-        raise spec.table("plant").error("builder", f"one of {', '.join(PLANT_BUILDERS)}, got '{builder}'")
-    return PLANT_BUILDERS[builder](spec, data_dir_, own_model=own_model)
+    _discover_plants()
+    if builder not in _PLANT_BUILDERS:
+        raise spec.table("plant").error("builder", f"one of {', '.join(sorted(_PLANT_BUILDERS))}, got '{builder}'")
+    return _PLANT_BUILDERS[builder](spec, data_dir_, own_model=own_model)
 
 
 def suite_names() -> list[str]:

@@ -31,7 +31,7 @@ from .published import write_published
 from .results import load_trace, save_trace, slug, write_json, write_summary
 from .scenarios import Suite, TestSpec, disturbance, load_suite
 from .scoring import score_test
-from .simulate import external_output, open_loop, simulate
+from .simulate import LoopInputs, loop_inputs, open_loop, simulate
 
 __all__ = ["AlgorithmChoice", "RunConfig", "run_suite", "run_test", "PUBLISHED_SUITES"]
 
@@ -93,7 +93,7 @@ def code_digest() -> str:
 
 @dataclass
 class _TestData:
-    y_ext: np.ndarray
+    inputs: LoopInputs
     y_ol: np.ndarray
     y_noise: np.ndarray
 
@@ -101,8 +101,9 @@ class _TestData:
 def _prepare(plant: Plant, test: TestSpec, seed: int) -> _TestData:
     p, _ = disturbance(test, plant.fs)
     noise = plant.noise.sample(p.size, seed, test.test_id)
-    y_ext = external_output(plant, p, noise)
-    return _TestData(y_ext, open_loop(plant, y_ext), open_loop(plant, noise))
+    inputs = loop_inputs(plant, p, noise)
+    noise_only = loop_inputs(plant, np.zeros(p.size), noise)
+    return _TestData(inputs, open_loop(plant, inputs), open_loop(plant, noise_only))
 
 
 def _describe_row(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice, seed: int) -> dict:
@@ -135,7 +136,7 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
         row["params"] = json.dumps(algorithm.params, sort_keys=True)
         alg_seed = int(derive_rng(config.seed, "algorithm", choice.label, test.test_id).integers(2**31))
         try:
-            result = simulate(plant, algorithm, data.y_ext, seed=alg_seed, compiled=config.compiled,
+            result = simulate(plant, algorithm, data.inputs, seed=alg_seed, compiled=config.compiled,
                               residual_bound=config.residual_bound)
         finally:
             try:

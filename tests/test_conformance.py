@@ -38,7 +38,7 @@ def test_registry_lists_baseline_first():
 def test_algorithm_protocol(name):
     cls = algorithm_class(name)
     assert issubclass(cls, Algorithm) and cls.name == name and cls.summary
-    assert list(inspect.signature(cls.step).parameters) == ["self", "y", "u_prev"]
+    assert list(inspect.signature(cls.step).parameters) == ["self", "k", "y", "u_prev"]
     algo = cls()
     assert algo.label == name and set(algo.params) == set(cls.defaults) and algo.overrides == {}
     assert cls(**algo.params).params == algo.params  # recorded parameters reproduce the run

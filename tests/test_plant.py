@@ -4,7 +4,7 @@ import pytest
 
 from benchmark.config import read_toml
 from benchmark.errors import ConfigError, ModelError
-from benchmark.gipsa import build_gipsa
+from benchmark.plants.gipsa import build_gipsa
 from benchmark.registry import load_plant
 from benchmark.config import data_dir
 

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from benchmark.config import data_dir, read_toml
 from benchmark.errors import BenchmarkError, ConfigError
-from benchmark.gipsa import build_gipsa
+from benchmark.plants.gipsa import build_gipsa
 from benchmark.registry import load_plant
 from benchmark.results import load_trace
 from benchmark.runner import RunConfig, run_suite
@@ -114,9 +114,11 @@ def test_cli_bad_plant_file_exits_2(tmp_path):
     r = subprocess.run([sys.executable, "-m", "benchmark", "run", "level1"], cwd=REPO, env=env,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
+    from benchmark.plants.common import COMMON_KEYS
+
     assert r.stderr.strip().splitlines() == [
-        f"error: {folder / SPEC.name}: field 'plant.colour': unknown key (allowed: builder, description, "
-        "disturbance_limit, fs, input_limit, name, output_unit, residual_bound)"]
+        f"error: {folder / SPEC.name}: field 'plant.colour': unknown key (allowed: "
+        f"{', '.join(sorted(COMMON_KEYS))})"]
 
 
 def test_same_seed_same_arrays(tmp_path):

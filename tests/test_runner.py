@@ -23,7 +23,7 @@ class _Gain(Algorithm):
     def reset(self, context):
         self.k = 0
 
-    def step(self, y, u_prev):
+    def step(self, k, y, u_prev):
         self.k += 1
         if self.k == self.params["explode_at"]:
             raise RuntimeError("boom")

@@ -487,7 +487,7 @@ def _q_filter(r, n, nblk, iir, qnum, qden, qx, qy):
 
 # ----------------------------------------------------------------------------------------------
 @numba.njit(cache=True)
-def anbdo_step(state, y, u_prev):
+def anbdo_step(state, k_loop, y, u_prev):
     """One sample of the adaptive NBDO: returns the contribution ``a(k) = -c(k)``."""
     (P, PI, S, SI, g_sos, g_st, m_sos, m_st, dm_sos, dm_st, s0_sos, s0_st, bp_sos, bp_st,
      theta, F, wh, eh, x, apoly, qnum, qden, qx, qy, phi, fphi, phic, thc, work, xref,

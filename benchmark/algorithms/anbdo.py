@@ -65,7 +65,7 @@ def _inverse_cached(b: tuple, a: tuple, fs: float, m: int, method: str, inverse_
 
 def _inverse_from_file(path: str, fs: float, dc_leak: float) -> tuple[np.ndarray, int, str]:
     """A published inverse (numINVP/denINVP); its poles at z ~ 1 are moved to 1 - dc_leak."""
-    from ..gipsa import load_mat_vector
+    from ..config import load_mat_vector
 
     p = Path(path)
     num = load_mat_vector(p, "numINVP")
@@ -286,6 +286,7 @@ class ANBDOBase(KernelAlgorithm):
         return dict(self.n_defaults.get(int(params["n"]), {}))
 
     def validate(self) -> None:
+        super().validate()
         p = self.params
         where = f"algorithm {self.name}"
         if p["n"] not in (1, 2, 3):

@@ -1,16 +1,20 @@
 """The algorithm plug-in protocol.
 
-An algorithm is a small class registered by name. Per sample it sees only what a
-real controller sees, the measured residual ``y(k)`` and the previously applied
-(saturated) control ``u(k-1)``, and returns its contribution ``a(k)`` to the
-control, ``u(k) = sat(-C y(k) + a(k))``. Diagnostics (estimated frequencies, adapted
-parameters) are returned by :meth:`Algorithm.info` after the run.
+An algorithm is a small class registered by name. Per sample ``k`` it sees only what
+a real controller sees: the sample index ``k`` (``t = k / fs``; algorithms that follow
+a known period, such as a spindle, use it), the measured residual ``y(k)`` and the
+control it applied at the previous sample, ``u(k-1)`` (after the controller's
+saturation), and returns its contribution ``a(k)`` to the control,
+``u(k) = sat(-C y(k) + a(k))``. Diagnostics (estimated frequencies, adapted
+parameters) are returned by :meth:`Algorithm.info` after the run; every algorithm has
+the parameter ``log_interval`` (samples between two logged diagnostics,
+:attr:`LoopContext.log_interval`), so long, fast runs keep small traces.
 
 Speed: an algorithm whose recursion is a numba-compilable function
-``step_fn(state, y, u_prev) -> float`` over a tuple of numpy arrays ``state`` derives
-from :class:`KernelAlgorithm`; the runner then runs the whole closed loop compiled.
-The same function is what :meth:`Algorithm.step` calls, so there is one
-implementation of each recursion.
+``step_fn(state, k, y, u_prev) -> float`` over a tuple (or named tuple) of numpy
+arrays ``state`` derives from :class:`KernelAlgorithm`; the runner then runs the whole
+closed loop compiled. The same function is what :meth:`Algorithm.step` calls, so there
+is one implementation of each recursion.
 """
 from __future__ import annotations
 
@@ -25,7 +29,11 @@ import numpy as np
 from ..errors import ConfigError, UnknownNameError
 from ..lti import DiscreteTF
 
-__all__ = ["LoopContext", "Algorithm", "KernelAlgorithm", "coerce_param", "parameter_label"]
+__all__ = ["LoopContext", "Algorithm", "KernelAlgorithm", "coerce_param", "parameter_label",
+           "COMMON_DEFAULTS"]
+
+COMMON_DEFAULTS: dict[str, Any] = {"log_interval": 1}
+"""Parameters every algorithm has: ``log_interval``, samples between logged diagnostics."""
 
 
 @dataclass(frozen=True)
@@ -38,22 +46,48 @@ class LoopContext:
         Sampling rate in Hz.
     n_samples : int
         Length of the run in samples (for preallocating logs).
-    nominal : DiscreteTF
-        Nominal model of the control path G (u -> y) the algorithm may use.
+    nominal : DiscreteTF or None
+        Nominal model of the control path G (u -> y) the algorithm may use; ``None`` when
+        the plant gives none (an algorithm that needs one gets an error row).
     controller : DiscreteTF
         Baseline feedback C (``u = -C y``).
     input_limit : float
         Saturation level of the control.
     seed : int
         Seed for any randomness of the algorithm (derived from the root seed and the test).
+    band_hz : (float, float)
+        Disturbance band of interest declared by the plant, in Hz.
+    search_band_hz : (float, float)
+        Band an estimated frequency may take (projection interval), in Hz.
+    harmonics_hz : tuple of float
+        Frequencies of a harmonic set of interest declared by the plant (empty if none).
+    log_interval : int
+        Samples between two logged diagnostics (1: every sample).
+    plant : str
+        Name of the plant (for messages).
     """
 
     fs: float
     n_samples: int
-    nominal: DiscreteTF
+    nominal: DiscreteTF | None
     controller: DiscreteTF
     input_limit: float
     seed: int = 0
+    band_hz: tuple[float, float] = (0.0, 0.0)
+    search_band_hz: tuple[float, float] = (0.0, 0.0)
+    harmonics_hz: tuple[float, ...] = ()
+    log_interval: int = 1
+    plant: str = ""
+
+    @property
+    def dt(self) -> float:
+        """Sampling period in s."""
+        return 1.0 / self.fs
+
+    @property
+    def n_log(self) -> int:
+        """Number of logged diagnostic samples: ``ceil(n_samples / log_interval)``."""
+        return -(-int(self.n_samples) // int(self.log_interval))
 
 
 def coerce_param(cls_name: str, key: str, default: Any, value: Any) -> Any:
@@ -110,6 +144,13 @@ class Algorithm(abc.ABC):
     name: ClassVar[str] = ""
     summary: ClassVar[str] = ""
     defaults: ClassVar[Mapping[str, Any]] = {}
+    requires_nominal: ClassVar[bool] = False
+    """Whether the algorithm needs the plant's nominal model (``LoopContext.nominal``)."""
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        # every algorithm has the common parameters (after its own, same defaults)
+        cls.defaults = {**cls.defaults, **{k: v for k, v in COMMON_DEFAULTS.items() if k not in cls.defaults}}
 
     def __init__(self, **params: Any):
         unknown = set(params) - set(self.defaults)
@@ -135,7 +176,10 @@ class Algorithm(abc.ABC):
         return {}
 
     def validate(self) -> None:
-        """Check parameter values (override to add range checks); raise ConfigError."""
+        """Check parameter values (override to add range checks, calling this); raise ConfigError."""
+        if self.params.get("log_interval", 1) < 1:
+            raise ConfigError(f"algorithm {self.name}", "log_interval",
+                              f"at least 1 sample, got {self.params['log_interval']}")
 
     @property
     def overrides(self) -> dict[str, Any]:
@@ -153,8 +197,8 @@ class Algorithm(abc.ABC):
         """Prepare a new run on the loop described by ``context``."""
 
     @abc.abstractmethod
-    def step(self, y: float, u_prev: float) -> float:
-        """One sample: residual ``y(k)``, applied control ``u(k-1)`` -> contribution ``a(k)``."""
+    def step(self, k: int, y: float, u_prev: float) -> float:
+        """One sample: index ``k``, residual ``y(k)``, applied control ``u(k-1)`` -> contribution ``a(k)``."""
 
     def info(self) -> dict[str, np.ndarray]:
         """Diagnostics of the last run (arrays over time or scalars)."""
@@ -170,7 +214,7 @@ class KernelAlgorithm(Algorithm):
 
     Subclasses implement :meth:`build`, returning ``(step_fn, state)``; ``step_fn``
     is decorated with ``numba.njit`` and has the signature
-    ``step_fn(state, y, u_prev) -> float``.
+    ``step_fn(state, k, y, u_prev) -> float``.
     """
 
     _step_fn: Callable
@@ -184,8 +228,8 @@ class KernelAlgorithm(Algorithm):
         self.context = context
         self._step_fn, self._state = self.build(context)
 
-    def step(self, y: float, u_prev: float) -> float:
-        return float(self._step_fn(self._state, float(y), float(u_prev)))
+    def step(self, k: int, y: float, u_prev: float) -> float:
+        return float(self._step_fn(self._state, int(k), float(y), float(u_prev)))
 
     def kernel(self) -> tuple[Callable, tuple]:
         return self._step_fn, self._state

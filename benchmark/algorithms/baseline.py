@@ -9,7 +9,7 @@ from .base import KernelAlgorithm, LoopContext
 
 
 @numba.njit(cache=True)
-def baseline_step(state, y, u_prev):
+def baseline_step(state, k, y, u_prev):
     """Contribute nothing: the loop keeps its baseline controller only."""
     state[0][0] += 1.0
     return 0.0

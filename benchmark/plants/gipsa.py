@@ -13,36 +13,15 @@ import os
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 
-from .config import Table
-from .errors import ConfigError, ModelError
-from .lti import DiscreteTF, sos_freq_response, sos_from_zpk
-from .plant import MovingAverageNoise, Plant, RecordedNoise
+from ..config import Table, load_mat_vector
+from ..errors import ConfigError, ModelError
+from ..lti import DiscreteTF, sos_freq_response, sos_from_zpk
+from ..plant import MovingAverageNoise, Plant, RecordedNoise
+from ..registry import register_plant_builder
+from .common import plant_options
 
 __all__ = ["build_gipsa", "load_mat_vector", "roots_from_characteristics", "own_path_model"]
-
-
-def load_mat_vector(path: Path, variable: str, *, length: int | None = None) -> np.ndarray:
-    """Read one finite numeric vector from a MATLAB file, with one-line errors."""
-    if not path.is_file():
-        raise ConfigError(path, "(file)", "file not found")
-    try:
-        data = scipy.io.loadmat(str(path))
-    except Exception as exc:  # scipy raises several types for corrupt files
-        raise ConfigError(path, "(file)", f"a readable MATLAB file ({type(exc).__name__}: {exc})") from None
-    if variable not in data:
-        found = sorted(k for k in data if not k.startswith("__"))
-        raise ConfigError(path, variable, f"variable missing (found: {', '.join(found) or 'none'})")
-    arr = np.asarray(data[variable])
-    if not np.issubdtype(arr.dtype, np.number) or arr.size == 0:
-        raise ConfigError(path, variable, "a non-empty numeric array")
-    arr = arr.astype(float).ravel()
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(path, variable, "finite values (found NaN or Inf)")
-    if length is not None and arr.size != length:
-        raise ConfigError(path, variable, f"{length} values, found {arr.size}")
-    return arr
 
 
 def _check_ts(path: Path, fs: float) -> None:
@@ -119,6 +98,7 @@ def own_path_model(table: Table, fs: float, name: str) -> DiscreteTF:
     return DiscreteTF.from_sos(sos, fs, delay, name)
 
 
+@register_plant_builder("gipsa")
 def build_gipsa(spec: Table, data_dir: str | os.PathLike | None = None, *, own_model: bool = False) -> Plant:
     """Build the GIPSA plant from its definition, official files when available.
 
@@ -138,9 +118,8 @@ def build_gipsa(spec: Table, data_dir: str | os.PathLike | None = None, *, own_m
     """
     spec.check_keys({"plant", "official", "baseline", "own"})
     p = spec.table("plant")
-    p.check_keys({"name", "builder", "description", "fs", "input_limit", "disturbance_limit",
-                  "residual_bound", "output_unit"})
-    fs = p.get("fs", float, positive=True)
+    options = plant_options(p)
+    fs = options.pop("fs")
     official = spec.table("official")
     official.check_keys({"env", "secondary", "primary", "noise"})
     baseline = spec.table("baseline")
@@ -173,11 +152,5 @@ def build_gipsa(spec: Table, data_dir: str | os.PathLike | None = None, *, own_m
         nt.check_keys({"std", "ma1"})
         noise = MovingAverageNoise(nt.get("std", float, positive=True), nt.get("ma1", float, 0.0), "generated")
         model_source, noise_source = "own", "generated:ma1-gaussian"
-    return Plant(
-        name=p.get("name", str), fs=fs, secondary=g, primary=w, nominal=g, controller=controller,
-        noise=noise, input_limit=p.get("input_limit", float, np.inf, positive=True),
-        disturbance_limit=p.get("disturbance_limit", float, np.inf, positive=True),
-        residual_bound=p.get("residual_bound", float, np.inf, positive=True),
-        model_source=model_source, noise_source=noise_source,
-        description=p.get("description", str, ""),
-    )
+    return Plant(secondary=g, primary=w, nominal=g, controller=controller, noise=noise, fs=fs,
+                 model_source=model_source, noise_source=noise_source, **options)
