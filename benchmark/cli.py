@@ -162,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("suite")
     run.add_argument("--algorithm", action="append", metavar="NAME", help="repeatable; default: all")
     run.add_argument("--param", action="append", metavar="[NAME.]KEY=VALUE", help="algorithm parameter")
-    run.add_argument("--plant", default="gipsa-active-suspension")
+    run.add_argument("--plant", default=None, help="default: the plant the suite names")
     run.add_argument("--plant-data", metavar="DIR", help="folder of the official model files")
     run.add_argument("--own-model", action="store_true",
                      help="use the project's own plant model even when official files are set")

@@ -37,7 +37,7 @@ from typing import Any
 
 import pandas as pd
 
-from .config import REPO_ROOT
+from .config import data_dir
 from .config import read_toml
 from .errors import ConfigError, UnknownNameError
 from .results import atomic_write_text
@@ -45,7 +45,7 @@ from .results import atomic_write_text
 __all__ = ["DEFAULT_PATH", "SUITE_TABLES", "load_published", "published_comparison",
            "write_published"]
 
-DEFAULT_PATH = REPO_ROOT / "scenarios" / "published" / "chen_tomizuka_2013.toml"
+DEFAULT_PATH = data_dir("scenarios") / "published" / "chen_tomizuka_2013.toml"
 
 #: suite -> (step-change table, simple-step table, level of the Table III row)
 SUITE_TABLES: dict[str, tuple[str, str, int]] = {

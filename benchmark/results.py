@@ -29,7 +29,7 @@ __all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "save_trace"
            "slug", "summary_frame", "write_summary", "markdown_summary", "DESCRIPTIVE_COLUMNS"]
 
 DESCRIPTIVE_COLUMNS = ("suite", "test_id", "test_kind", "tones_hz", "plant", "plant_model",
-                       "noise_source", "algorithm", "algorithm_label", "params", "seed")
+                       "noise_source", "output_unit", "algorithm", "algorithm_label", "params", "seed")
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -148,9 +148,12 @@ def markdown_summary(frame: pd.DataFrame, title: str) -> str:
     parts = [f"# {title}", ""]
     meta = frame.iloc[0] if len(frame) else None
     if meta is not None:
+        unit = meta.get("output_unit", "V") if hasattr(meta, "get") else "V"
+        unit = unit if isinstance(unit, str) and unit else "V"
         parts += [f"Plant `{meta['plant']}` (model: {meta['plant_model']}; noise: {meta['noise_source']}), "
-                  f"seed {meta['seed']}. Energies ‖e‖² in 1e-3 V², amplitudes in 1e-3 V, "
-                  "E(e²) in 1e-6 V²; (1) first 3 s after the disturbance starts, (2) last 3 s before it stops.", ""]
+                  f"seed {meta['seed']}. Energies ‖e‖² in 1e-3 {unit}², amplitudes in 1e-3 {unit}, "
+                  f"E(e²) in 1e-6 {unit}²; (1) first 3 s after the disturbance starts, (2) last 3 s before it stops.",
+                  ""]
     ok = frame[frame["error"] == ""]
     steps = ok[ok["test_kind"] == "simple_step"]
     if len(steps):

@@ -24,7 +24,7 @@ import numpy as np
 
 from . import __version__
 from .algorithms.base import parameter_label
-from .errors import BenchmarkError
+from .errors import BenchmarkError, ConfigError
 from .plant import Plant, derive_rng
 from .registry import DEFAULT_PLANT, algorithm_class, algorithm_names, load_plant, make_algorithm
 from .published import write_published
@@ -33,7 +33,7 @@ from .scenarios import Suite, TestSpec, disturbance, load_suite
 from .scoring import score_test
 from .simulate import LoopInputs, loop_inputs, open_loop, simulate
 
-__all__ = ["AlgorithmChoice", "RunConfig", "run_suite", "run_test", "PUBLISHED_SUITES"]
+__all__ = ["AlgorithmChoice", "RunConfig", "run_suite", "run_test", "resolve_plant", "PUBLISHED_SUITES"]
 
 PUBLISHED_SUITES = ("level1", "level2", "level3")
 """Suites with published results (Chen & Tomizuka 2013) written beside the summary as ``published.md``."""
@@ -71,6 +71,9 @@ def _plant_fingerprint(plant: Plant) -> str:
     """Digest of the plant's models and noise (a hash only: no coefficient is stored)."""
     h = hashlib.sha256(json.dumps(plant.describe(), sort_keys=True, default=str).encode())
     for tf in (plant.secondary, plant.primary, plant.nominal, plant.controller):
+        if tf is None:
+            h.update(b"none")
+            continue
         h.update(np.ascontiguousarray(tf.b).tobytes())
         h.update(np.ascontiguousarray(tf.a).tobytes())
     h.update(repr(plant.noise).encode())
@@ -110,9 +113,23 @@ def _describe_row(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmC
     return {
         "suite": suite.name, "test_id": test.test_id, "test_kind": test.kind,
         "tones_hz": test.tones_label, "plant": plant.name, "plant_model": plant.model_source,
-        "noise_source": plant.noise_source, "algorithm": choice.name, "algorithm_label": choice.label,
+        "noise_source": plant.noise_source, "output_unit": plant.output_unit,
+        "algorithm": choice.name, "algorithm_label": choice.label,
         "params": json.dumps(choice.params, sort_keys=True), "seed": seed,
     }
+
+
+def resolve_plant(suite: Suite, plant: str | Plant | None = None, plant_data: str | None = None, *,
+                  own_model: bool = False) -> Plant:
+    """The plant a suite runs on: the one it names, or ``plant`` when it matches (or the suite names none)."""
+    named = getattr(suite, "plant", "") or ""
+    given = plant.name if isinstance(plant, Plant) else plant
+    if named and given and given != named:
+        raise ConfigError(f"suite {suite.name}", "plant",
+                          f"the suite is defined for plant '{named}', got plant '{given}'")
+    if isinstance(plant, Plant):
+        return plant
+    return load_plant(given or named or DEFAULT_PLANT, plant_data, own_model=own_model)
 
 
 def effective_params(suite: Suite, choice: AlgorithmChoice) -> dict:
@@ -143,6 +160,7 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
                 info = algorithm.info()
             except Exception:  # diagnostics of a broken run are best effort
                 info = {}
+        row["params"] = json.dumps(algorithm.params, sort_keys=True)   # as used (build may resolve some)
         row.update(score_test(test, plant.fs, data.y_ol, result.y, data.y_noise, suite.specification))
         row["us_per_sample"] = result.us_per_sample
     except BenchmarkError as exc:
@@ -166,7 +184,7 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
 
 
 def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | None = None, *,
-              plant: str | Plant = DEFAULT_PLANT, plant_data: str | None = None, own_model: bool = False,
+              plant: str | Plant | None = None, plant_data: str | None = None, own_model: bool = False,
               out: str | Path = "results", config: RunConfig = RunConfig(),
               progress: Callable[[str], None] | None = print):
     """Run every selected algorithm on every test of a suite and write the tables.
@@ -177,8 +195,10 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
         Suite name (``scenarios/<name>.toml``), path, or a parsed suite.
     algorithms : sequence, optional
         Names or :class:`AlgorithmChoice` objects; default every registered algorithm.
-    plant : str or Plant
-        Plant name or instance.
+    plant : str or Plant, optional
+        Plant name or instance; default the plant the suite names (``[suite].plant``), else
+        :data:`~benchmark.registry.DEFAULT_PLANT`. A plant that does not match the one the
+        suite names is an error.
     plant_data : str, optional
         Folder of the official model files (otherwise the plant's environment variable,
         otherwise the project's own model).
@@ -196,7 +216,7 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
         The summary table (also written to ``summary.csv`` and ``summary.md``).
     """
     suite = suite if isinstance(suite, Suite) else load_suite(suite)
-    plant = plant if isinstance(plant, Plant) else load_plant(plant, plant_data, own_model=own_model)
+    plant = resolve_plant(suite, plant, plant_data, own_model=own_model)
     suite.validate_for(plant.fs)
     choices = [a if isinstance(a, AlgorithmChoice) else AlgorithmChoice(a)
                for a in (algorithms or algorithm_names())]

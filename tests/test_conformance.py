@@ -1,4 +1,9 @@
-"""Conformance: every registered algorithm, plant and suite obeys the protocols."""
+"""Conformance: every registered algorithm, plant and suite obeys the protocols.
+
+Every test that runs a loop runs on every registered plant, with that plant's short
+conformance suite (:data:`SHORT_SUITES`; a plant added without one fails
+``test_every_plant_has_a_conformance_suite``).
+"""
 import inspect
 
 import numpy as np
@@ -6,26 +11,53 @@ import pytest
 
 from benchmark.algorithms.base import Algorithm, KernelAlgorithm, LoopContext
 from benchmark.errors import UnknownNameError
+from benchmark.plant import closed_loop_poles
 from benchmark.registry import algorithm_class, algorithm_names, load_plant, plant_names, suite_names
 from benchmark.runner import AlgorithmChoice, run_suite
-from benchmark.scenarios import disturbance, load_suite
-from benchmark.simulate import external_output, simulate
+from benchmark.scenarios import Suite, disturbance, load_suite
+from benchmark.simulate import loop_inputs, simulate
 
 from helpers import short_suite
 
 ALGORITHMS = algorithm_names()
+PLANTS = plant_names()
 
 
-@pytest.fixture(scope="module")
-def plant():
-    return load_plant()
+def stage_suite() -> Suite:
+    """Short suite of the test stage: ~1 N force tones in its 20-90 Hz band, 9 s."""
+    return Suite.from_data({
+        "suite": {"name": "short-stage", "description": "short test-stage suite", "amplitude": 1.0,
+                  "duration": 9.0},
+        "algorithm_defaults": {"n": 1},
+        "simple_step": {"t_on": 1.0, "t_off": 7.0, "tones_hz": [[40.0]]},
+        "step_changes": {"t_on": 1.0, "segment": 1.5, "order": ["seq1", "seq2", "seq1", "seq3"],
+                         "series": [{"id": "A", "seq1": [40.0], "seq2": [50.0], "seq3": [30.0]}]},
+        "chirp": {"t_on": 1.0, "t_sweep": 2.0, "sweep": 1.0, "hold": 1.5, "bands_hz": [[30.0, 60.0]]},
+    }, origin="tests/test_conformance.py")
+
+
+SHORT_SUITES = {"gipsa-active-suspension": short_suite, "test-stage": stage_suite}
+"""Plant name -> builder of its short conformance suite (one test of each kind)."""
+
+
+@pytest.fixture(scope="module", params=PLANTS)
+def plant(request):
+    return load_plant(request.param)
+
+
+def _inputs(plant):
+    test = SHORT_SUITES[plant.name]().tests[0]
+    p, _ = disturbance(test, plant.fs)
+    return loop_inputs(plant, p, plant.noise.sample(p.size, 0, test.test_id))
 
 
 @pytest.fixture(scope="module")
 def y_ext(plant):
-    test = short_suite().tests[0]
-    p, _ = disturbance(test, plant.fs)
-    return external_output(plant, p, plant.noise.sample(p.size, 0, test.test_id))
+    return _inputs(plant)
+
+
+def test_every_plant_has_a_conformance_suite():
+    assert set(PLANTS) <= set(SHORT_SUITES), sorted(set(PLANTS) - set(SHORT_SUITES))
 
 
 def test_registry_lists_baseline_first():
@@ -61,24 +93,32 @@ def test_algorithm_runs_deterministically(name, plant, y_ext):
 
 @pytest.mark.parametrize("name", [n for n in ALGORITHMS if issubclass(algorithm_class(n), KernelAlgorithm)])
 def test_compiled_matches_interpreted(name, plant, y_ext):
-    n = 2400  # interpreted runs are slow: 3 s is enough to cover onset and adaptation
-    a = simulate(plant, algorithm_class(name)(), y_ext[:n], compiled=True)
-    b = simulate(plant, algorithm_class(name)(), y_ext[:n], compiled=False)
+    n = int(3 * plant.fs)  # interpreted runs are slow: 3 s is enough to cover onset and adaptation
+    short = type(y_ext)(y_ext.y_ext[:n], None if y_ext.d_in is None else y_ext.d_in[:n])
+    a = simulate(plant, algorithm_class(name)(), short, compiled=True)
+    b = simulate(plant, algorithm_class(name)(), short, compiled=False)
     np.testing.assert_allclose(a.y, b.y, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(a.u, b.u, rtol=1e-9, atol=1e-15)
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_algorithm_scored_on_every_kind(name, plant, tmp_path):
-    frame = run_suite(short_suite(), [AlgorithmChoice(name)], plant=plant, out=tmp_path, progress=None)
+    frame = run_suite(SHORT_SUITES[plant.name](), [AlgorithmChoice(name)], plant=plant, out=tmp_path,
+                      progress=None)
     assert (frame["error"] == "").all(), frame["error"].tolist()
     assert np.isfinite(frame[["ga_db", "da_min_db", "ma_db", "e2_residual"]].to_numpy(float)).all()
 
 
-@pytest.mark.parametrize("name", plant_names())
+@pytest.mark.parametrize("name", PLANTS)
 def test_plant_protocol(name):
     p = load_plant(name)
-    assert p.fs > 0 and p.secondary.delay >= 1 and p.secondary.is_stable and p.primary.is_stable
+    assert p.fs > 0 and p.secondary.delay >= 1
+    assert np.max(np.abs(closed_loop_poles(p.secondary, p.controller))) < 1.0
+    assert p.disturbance_entry in ("primary", "input", "output") and p.noise_entry in ("output", "input")
+    assert (p.primary is not None and p.primary.is_stable) or p.disturbance_entry != "primary"
+    assert 0 <= p.band_hz[0] <= p.band_hz[1] < p.fs / 2
+    assert p.search_band_hz[0] <= p.band_hz[0] and p.band_hz[1] <= p.search_band_hz[1] < p.fs / 2
+    assert p.output_unit and p.table_unit and p.output_scale > 0
     desc = p.describe()
     assert desc["plant"] == name and desc["plant_model"] and desc["noise_source"]
     n = p.noise.sample(1000, 0, "x")
@@ -88,7 +128,7 @@ def test_plant_protocol(name):
 @pytest.mark.parametrize("suite", suite_names())
 def test_suite_protocol(suite):
     s = load_suite(suite)
-    fs = load_plant().fs
+    fs = load_plant(getattr(s, "plant", "") or "gipsa-active-suspension").fs
     s.validate_for(fs)
     assert {t.kind for t in s.tests} == {"simple_step", "step_change", "chirp"}
     for t in s.tests:
