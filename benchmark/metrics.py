@@ -1,11 +1,20 @@
-"""Evaluation metrics of the GIPSA adaptive-regulation benchmark (Landau 2013).
+"""Evaluation metrics of adaptive vibration rejection (GIPSA benchmark, Landau 2013).
 
-Pure functions (no I/O, no state) that turn recorded residual-force signals into
-the benchmark figures of merit: global attenuation (GA), the 2013 transient ratio
-and its score, the 2010 transient duration, the ``spectre_psd_rms`` PSD, the
+Pure functions (no I/O, no state) that turn recorded residual signals into
+figures of merit: global attenuation (GA), the 2013 transient ratio and its
+score, the 2010 transient duration, the ``spectre_psd_rms`` PSD, the
 disturbance attenuation (DA), the maximum amplification (MA), the chirp measures
-of Chen & Tomizuka (2013, Table III) and the benchmark-satisfaction (BSI) forms.
-Definitions follow ``benchmark-protocol.md`` sections 3 and 4.
+of Chen & Tomizuka (2013, Table III), the benchmark-satisfaction (BSI) forms, and
+the harmonic (repeatable / non-repeatable runout) measures of periodic
+disturbances such as HDD spindle harmonics. Definitions follow
+``benchmark-protocol.md`` sections 3 and 4.
+
+The module is plant-agnostic: it never imports plants or scenarios. The GIPSA
+protocol numbers (3 s GA / residual windows, the 2-5 s transient window, the
+16-19 s PSD window, NFFT 512, the +-2 Hz DA search, MA above 14 Hz) appear only as
+documented parameter defaults, every one settable by the caller;
+:func:`spectral_defaults` derives NFFT and the DA search band for other sampling
+rates and tone spacings.
 
 Units and conventions
 ---------------------
@@ -35,6 +44,7 @@ scalar parameter is out of range.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -53,6 +63,16 @@ __all__ = [
     "max_abs",
     "three_sigma",
     "three_sigma_reduction_pct",
+    "spectral_defaults",
+    "SpectralDefaults",
+    "samples_per_period",
+    "synchronous_average",
+    "repeatable_part",
+    "nonrepeatable_part",
+    "harmonic_amplitudes",
+    "runout_three_sigma",
+    "RunoutSigma",
+    "harmonic_attenuation_db",
     "transient_duration",
     "ga_satisfaction_pct",
     "da_satisfaction_pct",
@@ -71,7 +91,6 @@ TRANSIENT_RATIO_FULL = 1.21
 #: Transient ratio at or above which the 2013 transient score is 0 %.
 TRANSIENT_RATIO_ZERO = 2.42
 
-_DA_HALF_BAND_HZ = 2.0      # Chen: max(amp(abs(f - f0) < 2))
 _TD_THRESHOLD_IN = 2.17     # 2010 transient duration: |y| <= 2.17 sigma ...
 _TD_THRESHOLD_OUT = 4.0     # ... and fewer than 0.1 % of later samples above 4 sigma
 _TD_TOLERATED_FRACTION = 0.001
@@ -270,13 +289,14 @@ def max_abs(y: ArrayLike, fs: float, t_start: float, t_end: float) -> float:
 
 # --------------------------------------------------------------------------- GA and transients
 def global_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
-                       t_off: float = 20.0) -> float:
+                       t_off: float = 20.0, window_s: float = 3.0) -> float:
     """Global attenuation GA in dB (GIPSA ``global_attenuation*.m``, protocol 4.1).
 
     ``GA = 20*log10(N2_ol / N2_cl)`` where ``N2`` is the squared 2-norm of a record
-    over the last 3 s before the disturbance removal, ``[t_off - 3, t_off)``, after
-    removing that record's mean over ``[0, t_off)``. Being 20*log10 of a ratio of
-    *squared* norms, GA is twice the usual power ratio in dB.
+    over the last ``window_s`` seconds before the disturbance removal,
+    ``[t_off - window_s, t_off)`` (GIPSA: the last 3 s), after removing that
+    record's mean over ``[0, t_off)``. Being 20*log10 of a ratio of *squared*
+    norms, GA is twice the usual power ratio in dB.
 
     Parameters
     ----------
@@ -286,7 +306,9 @@ def global_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
     fs : float
         Sampling frequency in Hz.
     t_off : float, default 20.0
-        Disturbance removal time ``ED`` in s (>= 3).
+        Disturbance removal time ``ED`` in s (>= ``window_s``).
+    window_s : float, default 3.0
+        Length of the GA window in s (> 0); 3 s is the GIPSA protocol value.
 
     Returns
     -------
@@ -296,8 +318,8 @@ def global_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
     Raises
     ------
     ValueError
-        On invalid signals, ``t_off < 3``, records shorter than ``t_off``, or an
-        open-loop window of zero energy.
+        On invalid signals, ``window_s <= 0``, ``t_off < window_s``, records
+        shorter than ``t_off``, or an open-loop window of zero energy.
 
     Notes
     -----
@@ -308,9 +330,13 @@ def global_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
     ol = _signal(y_ol, "y_ol")
     cl = _signal(y_cl, "y_cl")
     off = _finite(t_off, "t_off")
-    if off < 3.0:
-        raise ValueError(f"t_off must be >= 3 s (GA uses the last 3 s), got {off}")
-    i0, i1 = _bounds(f, off - 3.0, off, "t_off - 3", "t_off")
+    win = _finite(window_s, "window_s")
+    if win <= 0.0:
+        raise ValueError(f"window_s must be > 0 s, got {win}")
+    if off < win:
+        raise ValueError(f"t_off must be >= window_s = {win:g} s (GA uses the last "
+                         f"window_s before t_off), got {off}")
+    i0, i1 = _bounds(f, off - win, off, "t_off - window_s", "t_off")
     _need(ol, i1, "y_ol", f, f"t_off = {off} s")
     _need(cl, i1, "y_cl", f, f"t_off = {off} s")
     seg_ol = ol[i0:i1] - ol[:i1].mean()
@@ -318,18 +344,22 @@ def global_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
     n2_ol = float(np.dot(seg_ol, seg_ol))
     n2_cl = float(np.dot(seg_cl, seg_cl))
     if n2_ol == 0.0:
-        raise ValueError("y_ol has zero energy in the GA window [t_off-3, t_off)")
+        raise ValueError("y_ol has zero energy in the GA window [t_off - window_s, t_off)")
     if n2_cl == 0.0:
         return math.inf
     return 20.0 * math.log10(n2_ol / n2_cl)
 
 
 def transient_ratio(y: ArrayLike, fs: float, t_on: float = 5.0, t_off: float = 20.0,
-                    gipsa_indexing: bool = False) -> float:
+                    gipsa_indexing: bool = False,
+                    transient_window: Sequence[float] = (2.0, 5.0),
+                    residual_window_s: float = 3.0) -> float:
     """Transient ratio of GIPSA ``transient_evaluation.m`` (2013, protocol 4.3).
 
-    ``ratio = ||y||^2 over [t_on+2, t_on+5) / ||y||^2 over [t_off-3, t_off)``
-    after removing the mean of ``y`` over ``[0, t_off)``.
+    ``ratio = ||y||^2 over [t_on + a, t_on + b) / ||y||^2 over
+    [t_off - residual_window_s, t_off)`` with ``(a, b) = transient_window``, after
+    removing the mean of ``y`` over ``[0, t_off)``. The GIPSA protocol values
+    (the defaults) are ``[t_on + 2, t_on + 5)`` over ``[t_off - 3, t_off)``.
 
     Parameters
     ----------
@@ -341,7 +371,7 @@ def transient_ratio(y: ArrayLike, fs: float, t_on: float = 5.0, t_off: float = 2
     t_on : float, default 5.0
         Disturbance start ``Td`` in s (>= 0).
     t_off : float, default 20.0
-        Disturbance removal ``DR`` in s; ``t_on + 5 <= t_off`` is required so that
+        Disturbance removal ``DR`` in s; ``t_on + b <= t_off`` is required so that
         the transient window ends before the disturbance is removed.
     gipsa_indexing : bool, default False
         False: both windows follow the module convention (0-based
@@ -349,6 +379,12 @@ def transient_ratio(y: ArrayLike, fs: float, t_on: float = 5.0, t_off: float = 2
         True: reproduce ``transient_evaluation.m`` exactly, whose 1-based
         ``y((DR-3)*Fs : DR*Fs-1)`` and ``y((Td+2)*Fs : (Td+5)*Fs-1)`` are one sample
         earlier, i.e. 0-based ``round(a*fs)-1 .. round(b*fs)-2``.
+    transient_window : (float, float), default (2.0, 5.0)
+        ``(a, b)``, ``0 <= a < b``: the transient window ``[t_on + a, t_on + b)``
+        in s relative to the disturbance start (GIPSA: 2 s to 5 s after it).
+    residual_window_s : float, default 3.0
+        Length in s (> 0, <= ``t_off``) of the residual window
+        ``[t_off - residual_window_s, t_off)`` (GIPSA: the last 3 s).
 
     Returns
     -------
@@ -366,24 +402,32 @@ def transient_ratio(y: ArrayLike, fs: float, t_on: float = 5.0, t_off: float = 2
     arr = _signal(y, "y")
     on = _finite(t_on, "t_on")
     off = _finite(t_off, "t_off")
+    ta, tb = _pair(transient_window, "transient_window")
+    res_s = _finite(residual_window_s, "residual_window_s")
     if on < 0.0:
         raise ValueError(f"t_on must be >= 0 s, got {on}")
-    if on + 5.0 > off:
-        raise ValueError(f"t_off must be >= t_on + 5 s (windows out of order): "
-                         f"t_on = {on}, t_off = {off}")
-    r0, r1 = _bounds(f, off - 3.0, off, "t_off - 3", "t_off")
-    a0, a1 = _bounds(f, on + 2.0, on + 5.0, "t_on + 2", "t_on + 5")
+    if on + tb > off:
+        raise ValueError(f"t_off must be >= t_on + transient_window[1] = t_on + {tb:g} s "
+                         f"(windows out of order): t_on = {on}, t_off = {off}")
+    if res_s <= 0.0 or res_s > off:
+        raise ValueError(f"residual_window_s must satisfy 0 < residual_window_s <= t_off "
+                         f"= {off}, got {res_s}")
+    r0, r1 = _bounds(f, off - res_s, off, "t_off - residual_window_s", "t_off")
+    a0, a1 = _bounds(f, on + ta, on + tb, "t_on + transient_window[0]",
+                     "t_on + transient_window[1]")
     _need(arr, r1, "y", f, f"t_off = {off} s")
     shift = 1 if gipsa_indexing else 0
     if min(r0, a0) - shift < 0:
         raise ValueError("gipsa_indexing needs windows starting at sample 1 or later "
-                         f"(t_on + 2 = {on + 2.0} s at fs = {f} Hz)")
+                         f"(t_on + transient_window[0] = {on + ta} s, "
+                         f"t_off - residual_window_s = {off - res_s} s at fs = {f} Hz)")
     yc = arr - arr[:r1].mean()
     res = yc[r0 - shift:r1 - shift]
     tr = yc[a0 - shift:a1 - shift]
     e_res = float(np.dot(res, res))
     if e_res == 0.0:
-        raise ValueError("y has zero energy in the residual window [t_off-3, t_off)")
+        raise ValueError("y has zero energy in the residual window "
+                         "[t_off - residual_window_s, t_off)")
     return float(np.dot(tr, tr)) / e_res
 
 
@@ -412,13 +456,14 @@ def transient_score_pct(ratio: float) -> float:
 
 
 def transient_duration(y: ArrayLike, fs: float, t_on: float = 5.0,
-                       t_end: float = 20.0) -> float:
+                       t_end: float = 20.0, sigma_window_s: float = 3.0) -> float:
     """Transient duration, 2010 GIPSA definition (``transient_duration.m``, protocol 4.2).
 
-    With ``sigma`` the standard deviation of ``y`` over the last 3 s before
-    ``t_end``, TD is the first time ``t_k = k/fs >= t_on`` at which
-    ``|y[k]| <= 2.17*sigma`` and such that, of the samples ``k .. round(t_end*fs)-1``,
-    strictly fewer than 0.1 % exceed ``4*sigma`` in magnitude; TD = ``t_k - t_on``.
+    With ``sigma`` the standard deviation of ``y`` over the last ``sigma_window_s``
+    seconds before ``t_end`` (GIPSA: 3 s), TD is the first time ``t_k = k/fs >= t_on``
+    at which ``|y[k]| <= 2.17*sigma`` and such that, of the samples
+    ``k .. round(t_end*fs)-1``, strictly fewer than 0.1 % exceed ``4*sigma`` in
+    magnitude; TD = ``t_k - t_on``.
 
     Parameters
     ----------
@@ -430,8 +475,11 @@ def transient_duration(y: ArrayLike, fs: float, t_on: float = 5.0,
     t_on : float, default 5.0
         Disturbance start ``Td`` in s (>= 0, < ``t_end``).
     t_end : float, default 20.0
-        End of the analysed record ``ED`` in s (>= 3); 20 s (disturbance removal)
-        in the 2013 simple step test.
+        End of the analysed record ``ED`` in s (>= ``sigma_window_s``); 20 s
+        (disturbance removal) in the 2013 simple step test.
+    sigma_window_s : float, default 3.0
+        Length in s (> 0) of the window ``[t_end - sigma_window_s, t_end)`` over
+        which ``sigma`` is taken; 3 s is the GIPSA protocol value.
 
     Returns
     -------
@@ -463,13 +511,17 @@ def transient_duration(y: ArrayLike, fs: float, t_on: float = 5.0,
     if end <= on:
         raise ValueError(f"t_end must be > t_on (windows out of order): "
                          f"t_on = {on}, t_end = {end}")
-    if end < 3.0:
-        raise ValueError(f"t_end must be >= 3 s (sigma uses the last 3 s), got {end}")
-    r0, n = _bounds(f, end - 3.0, end, "t_end - 3", "t_end")
+    win = _finite(sigma_window_s, "sigma_window_s")
+    if win <= 0.0:
+        raise ValueError(f"sigma_window_s must be > 0 s, got {win}")
+    if end < win:
+        raise ValueError(f"t_end must be >= sigma_window_s = {win:g} s (sigma uses the "
+                         f"last sigma_window_s before t_end), got {end}")
+    r0, n = _bounds(f, end - win, end, "t_end - sigma_window_s", "t_end")
     _need(arr, n, "y", f, f"t_end = {end} s")
     if n - r0 < 2:
-        raise ValueError(f"fs is too low: the last 3 s before t_end hold {n - r0} "
-                         "sample(s), need >= 2")
+        raise ValueError(f"fs is too low (or sigma_window_s too short): the last "
+                         f"{win:g} s before t_end hold {n - r0} sample(s), need >= 2")
     yc = arr[:n] - arr[:n].mean()
     sigma = float(np.std(yc[r0:n], ddof=1))
     mag = np.abs(yc)
@@ -562,6 +614,172 @@ def psd_db(x: ArrayLike, fs: float, nfft: int = 512
     return _psd_db(arr, f, n, "x")
 
 
+@dataclass(frozen=True)
+class SpectralDefaults:
+    """PSD length and DA peak search chosen by :func:`spectral_defaults`.
+
+    Attributes
+    ----------
+    nfft : int
+        Segment / FFT length for :func:`psd_db`, :func:`disturbance_attenuation`
+        and :func:`max_amplification` (an even power of two).
+    da_half_band_hz : float
+        Half-width in Hz of the DA open-loop peak search (``half_band_hz`` of
+        :func:`disturbance_attenuation`).
+    bin_width_hz : float
+        ``fs / nfft``, the PSD bin spacing in Hz.
+    n_segments : int
+        Number of 50 %-overlapped segments the window holds,
+        ``floor(2*N/nfft) - 1`` with ``N = round(window_s*fs)``.
+    """
+
+    nfft: int
+    da_half_band_hz: float
+    bin_width_hz: float
+    n_segments: int
+
+
+def _smallest_pow2_nfft(fs: float, max_bin_hz: float) -> int:
+    """Smallest power of two ``n >= 2`` with ``fs/n <= max_bin_hz`` (slack 1e-12)."""
+    n = 2
+    while fs / n > max_bin_hz * (1.0 + 1e-12):
+        n *= 2
+    return n
+
+
+def spectral_defaults(fs: float, window_s: float, tones_hz: ArrayLike = (), *,
+                      bin_hz: float = 1.5625, search_bins: float = 1.28,
+                      min_segments: int = 4) -> SpectralDefaults:
+    """PSD length and DA peak-search half-band adapted to ``fs`` and the tone spacing.
+
+    The GIPSA protocol uses NFFT 512 and a +-2 Hz search at 800 Hz; at other rates
+    a fixed NFFT gives bins too coarse (2.5 kHz: 4.9 Hz bins, a 22 Hz tone has no
+    bin within 2 Hz) or too fine. This function applies one rule, whose defaults
+    reproduce the GIPSA values exactly (see Notes for the rule).
+
+    Parameters
+    ----------
+    fs : float
+        Sampling frequency in Hz (> 0).
+    window_s : float
+        Length in s (> 0) of the PSD window (the DA/MA ``window``; GIPSA 3 s).
+    tones_hz : array_like, default ()
+        Tones (or harmonics) of interest in Hz, each in ``(0, fs/2]``; only their
+        spacing matters. Repeated values count once.
+    bin_hz : float, default 1.5625
+        Coarsest bin width wanted, in Hz (> 0); the GIPSA resolution
+        (800 Hz / 512).
+    search_bins : float, default 1.28
+        DA search half-band in bins (> 0.5); 1.28 * 1.5625 Hz = 2 Hz (GIPSA).
+    min_segments : int, default 4
+        Minimum number of 50 %-overlapped segments in the window (>= 1).
+
+    Returns
+    -------
+    SpectralDefaults
+        ``nfft``, ``da_half_band_hz``, ``bin_width_hz`` and ``n_segments``.
+
+    Raises
+    ------
+    ValueError
+        On a bad argument (named in the message), or when ``window_s`` is too short
+        for the resolution the tone spacing needs.
+
+    Notes
+    -----
+    With ``N = round(window_s*fs)`` the samples of the PSD window, ``Delta`` the
+    smallest difference between two distinct tones of ``tones_hz`` (``inf`` for
+    fewer than two), and ``P2(b)`` the smallest power of two ``n >= 2`` with
+    ``fs/n <= b``:
+
+    1. the tone spacing *requires* bins no wider than
+       ``b_req = min(Delta/4, Delta/(3*search_bins))`` (bin at most a quarter of
+       the spacing, search half-band at most a third of it), i.e.
+       ``nfft >= nfft_req = P2(b_req)``;
+    2. the *wanted* bin width is ``b_want = min(bin_hz, b_req)``, i.e.
+       ``nfft_want = P2(b_want)``;
+    3. the window must hold at least ``min_segments`` segments of ``nfft``
+       samples with 50 % overlap (the :func:`psd_db` count
+       ``floor(2*N/nfft) - 1``), i.e. ``nfft <= nfft_fit``, the largest power of
+       two ``<= 2*N/(min_segments + 1)``;
+    4. ``nfft = min(nfft_want, nfft_fit)``; if that is below ``nfft_req`` (the
+       window is too short for the resolution the tone spacing needs) a
+       ValueError says so and gives the window length needed,
+       ``(min_segments + 1)*nfft_req/(2*fs)`` s. So ``bin_hz`` is relaxed (by
+       factors of 2) only for a short window, never beyond what the spacing needs;
+    5. ``da_half_band_hz = search_bins * fs/nfft``.
+
+    Because ``search_bins > 0.5`` the open band ``|f - tone| < da_half_band_hz`` is
+    wider than one bin, so every tone in ``(0, fs/2]`` has a bin in its search
+    band; by 1. the band holds none of a neighbouring tone's Hann main lobe
+    (+-2 bins) and the half-band is at most ``Delta/3``.
+
+    Examples
+    --------
+    >>> spectral_defaults(800.0, 3.0, [50.0, 65.0, 80.0, 95.0])
+    SpectralDefaults(nfft=512, da_half_band_hz=2.0, bin_width_hz=1.5625, n_segments=8)
+    >>> spectral_defaults(2500.0, 3.0, [18.0, 23.0, 45.0, 90.0])
+    ... # doctest: +NORMALIZE_WHITESPACE
+    SpectralDefaults(nfft=2048, da_half_band_hz=1.5625, bin_width_hz=1.220703125,
+                     n_segments=6)
+    >>> spectral_defaults(41760.0, 3.0, 120.0 * np.arange(1, 59))
+    ... # doctest: +NORMALIZE_WHITESPACE
+    SpectralDefaults(nfft=32768, da_half_band_hz=1.63125, bin_width_hz=1.2744140625,
+                     n_segments=6)
+    """
+    f = _fs(fs)
+    win = _finite(window_s, "window_s")
+    if win <= 0.0:
+        raise ValueError(f"window_s must be > 0 s, got {win}")
+    b_pref = _finite(bin_hz, "bin_hz")
+    if b_pref <= 0.0:
+        raise ValueError(f"bin_hz must be > 0 Hz, got {b_pref}")
+    sb = _finite(search_bins, "search_bins")
+    if sb <= 0.5:
+        raise ValueError(f"search_bins must be > 0.5 (a search band wider than one bin), "
+                         f"got {sb}")
+    if (isinstance(min_segments, bool) or not isinstance(min_segments, (int, np.integer))
+            or min_segments < 1):
+        raise ValueError(f"min_segments must be an integer >= 1, got {min_segments!r}")
+    k_seg = int(min_segments)
+    if np.iscomplexobj(tones_hz):
+        raise ValueError("tones_hz must be real-valued")
+    try:
+        tones = np.atleast_1d(np.asarray(tones_hz, dtype=np.float64))
+    except (TypeError, ValueError):
+        raise ValueError(f"tones_hz must be numbers in Hz, got {tones_hz!r}") from None
+    if tones.ndim != 1:
+        raise ValueError("tones_hz must be a scalar or a 1-D array")
+    if not np.all(np.isfinite(tones)):
+        raise ValueError("tones_hz contains NaN or Inf")
+    if tones.size and (tones.min() <= 0.0 or tones.max() > f / 2.0):
+        raise ValueError(f"tones_hz must lie in (0, fs/2] = (0, {f / 2.0:g}] Hz, got "
+                         f"{tones.min():g}..{tones.max():g} Hz")
+    distinct = np.unique(tones)
+    spacing = float(np.min(np.diff(distinct))) if distinct.size > 1 else math.inf
+    n_req = 2 if math.isinf(spacing) else _smallest_pow2_nfft(
+        f, min(spacing / 4.0, spacing / (3.0 * sb)))
+    n_want = max(n_req, _smallest_pow2_nfft(f, b_pref))
+    n_samples = _index(f, win)
+    # largest power of two with floor(2N/nfft) - 1 >= k_seg segments (0 if none)
+    n_fit = 0
+    while 2 * n_samples // max(2, 2 * n_fit) - 1 >= k_seg:
+        n_fit = max(2, 2 * n_fit)
+    nfft = min(n_want, n_fit)
+    if nfft < n_req:
+        need_s = (k_seg + 1) * n_req / (2.0 * f)
+        why = (f"the tone spacing {spacing:g} Hz needs bins <= "
+               f"{min(spacing / 4.0, spacing / (3.0 * sb)):g} Hz (nfft >= {n_req})"
+               if not math.isinf(spacing) else f"nfft >= {n_req}")
+        raise ValueError(f"window_s = {win:g} s is too short for the resolution needed: "
+                         f"{why}, and {k_seg} 50%-overlapped segments of {n_req} samples "
+                         f"need window_s >= {need_s:g} s at fs = {f:g} Hz")
+    bin_width = f / nfft
+    return SpectralDefaults(nfft=int(nfft), da_half_band_hz=sb * bin_width,
+                            bin_width_hz=bin_width,
+                            n_segments=int(2 * n_samples // nfft - 1))
+
+
 def _window_psds(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
                  window: Sequence[float], nfft: int
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -580,13 +798,18 @@ def _window_psds(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
 
 def disturbance_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
                             freqs_hz: ArrayLike, window: Sequence[float] = (16.0, 19.0),
-                            nfft: int = 512) -> NDArray[np.float64]:
+                            nfft: int = 512, half_band_hz: float = 2.0
+                            ) -> NDArray[np.float64]:
     """Disturbance attenuation DA per tone in dB (Chen's implementation, protocol 4.5).
 
     Both records' :func:`psd_db` are computed over ``window`` only. For each tone,
-    the bin of the open-loop peak among bins with ``|f - tone| < 2 Hz`` (strict, as
-    in Chen's ``abs(specY.f - freq_test(ii)) < 2``; first bin on ties) is found and
-    ``DA = PSD_ol - PSD_cl`` at that bin.
+    the bin of the open-loop peak among bins with ``|f - tone| < half_band_hz``
+    (strict, as in Chen's ``abs(specY.f - freq_test(ii)) < 2``; first bin on ties)
+    is found and ``DA = PSD_ol - PSD_cl`` at that bin.
+
+    The defaults are the GIPSA protocol values (16-19 s, NFFT 512, +-2 Hz at
+    800 Hz). At other sampling rates or tone spacings take ``nfft`` and
+    ``half_band_hz`` from :func:`spectral_defaults`.
 
     Parameters
     ----------
@@ -600,11 +823,20 @@ def disturbance_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
         PSD window ``[t_start, t_end)`` in s (Chen: 16-19 s).
     nfft : int, default 512
         FFT length (1.5625 Hz bins at 800 Hz).
+    half_band_hz : float, default 2.0
+        Half-width in Hz (> 0) of the open-loop peak search around each tone
+        (Chen: 2 Hz).
 
     Returns
     -------
     ndarray
         DA in dB, one value per tone (shape ``(n_tones,)``).
+
+    Raises
+    ------
+    ValueError
+        On invalid signals or window, a bad ``nfft`` or ``half_band_hz``, or a tone
+        with no PSD bin strictly within ``half_band_hz`` of it.
 
     Notes
     -----
@@ -613,6 +845,9 @@ def disturbance_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
     one sample apart.
     """
     freqs, p_ol, p_cl = _window_psds(y_ol, y_cl, fs, window, nfft)
+    half_band = _finite(half_band_hz, "half_band_hz")
+    if half_band <= 0.0:
+        raise ValueError(f"half_band_hz must be > 0 Hz, got {half_band}")
     if np.iscomplexobj(freqs_hz):
         raise ValueError("freqs_hz must be real-valued")
     try:
@@ -625,10 +860,11 @@ def disturbance_attenuation(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
         raise ValueError("freqs_hz contains NaN or Inf")
     out = np.empty(tones.size)
     for j, tone in enumerate(tones):
-        band = np.flatnonzero(np.abs(freqs - tone) < _DA_HALF_BAND_HZ)
+        band = np.flatnonzero(np.abs(freqs - tone) < half_band)
         if band.size == 0:
-            raise ValueError(f"freqs_hz: no PSD bin within 2 Hz of {tone} Hz "
-                             f"(bins 0..{freqs[-1]} Hz)")
+            raise ValueError(f"freqs_hz: no PSD bin within half_band_hz = {half_band:g} Hz "
+                             f"of {tone} Hz (bins of {freqs[1]:g} Hz over "
+                             f"0..{freqs[-1]} Hz; see spectral_defaults)")
         k = band[np.argmax(p_ol[band])]
         out[j] = p_ol[k] - p_cl[k]
     return out
@@ -710,6 +946,329 @@ def three_sigma_reduction_pct(x_ol: ArrayLike, x_cl: ArrayLike) -> float:
     if s_ol == 0.0:
         raise ValueError("x_ol has zero standard deviation")
     return 100.0 * (1.0 - s_cl / s_ol)
+
+
+# --------------------------------------------------------------------------- harmonic runout
+def samples_per_period(fs: float, fundamental_hz: float) -> int:
+    """Samples per period ``fs / fundamental_hz`` of a periodic disturbance, as an int.
+
+    Parameters
+    ----------
+    fs : float
+        Sampling frequency in Hz (> 0).
+    fundamental_hz : float
+        Fundamental frequency in Hz (> 0), e.g. the spindle rotation frequency.
+
+    Returns
+    -------
+    int
+        ``round(fs / fundamental_hz)``, at least 2.
+
+    Raises
+    ------
+    ValueError
+        If ``fs / fundamental_hz`` is not an integer within 1e-9 (absolute), or
+        is below 2 (the message names ``samples_per_period``).
+
+    Examples
+    --------
+    >>> samples_per_period(41760.0, 120.0)
+    348
+    """
+    f = _fs(fs)
+    f0 = _finite(fundamental_hz, "fundamental_hz")
+    if f0 <= 0.0:
+        raise ValueError(f"fundamental_hz must be > 0 Hz, got {f0}")
+    ratio = f / f0
+    p = int(round(ratio))
+    if abs(ratio - p) > 1e-9:
+        raise ValueError(f"samples_per_period = fs / fundamental_hz = {f:g} / {f0:g} = "
+                         f"{ratio!r} is not an integer (within 1e-9)")
+    if p < 2:
+        raise ValueError(f"samples_per_period = fs / fundamental_hz = {p} must be >= 2")
+    return p
+
+
+def _periods(y: ArrayLike, fs: float, fundamental_hz: float, window: Sequence[float],
+             name: str = "y") -> NDArray[np.float64]:
+    """Whole periods of ``y`` in ``window``, shape ``(n_periods, samples_per_period)``."""
+    f = _fs(fs)
+    arr = _signal(y, name)
+    p = samples_per_period(f, fundamental_hz)
+    a, b = _pair(window)
+    i0, i1 = _bounds(f, a, b, "window[0]", "window[1]")
+    _need(arr, i1, name, f, f"window = ({a}, {b}) s")
+    n_per = (i1 - i0) // p
+    if n_per < 1:
+        raise ValueError(f"window = ({a}, {b}) s holds {i1 - i0} samples, less than one "
+                         f"period (samples_per_period = {p})")
+    return arr[i0:i0 + n_per * p].reshape(n_per, p)
+
+
+def _harmonics(harmonics: ArrayLike, p: int) -> NDArray[np.int64]:
+    if np.iscomplexobj(harmonics):
+        raise ValueError("harmonics must be real integers")
+    try:
+        h = np.atleast_1d(np.asarray(harmonics, dtype=np.float64))
+    except (TypeError, ValueError):
+        raise ValueError(f"harmonics must be integers, got {harmonics!r}") from None
+    if h.ndim != 1 or h.size == 0:
+        raise ValueError("harmonics must be a scalar or a non-empty 1-D array")
+    if not np.all(np.isfinite(h)) or np.any(h != np.round(h)):
+        raise ValueError(f"harmonics must be integers, got {harmonics!r}")
+    if h.min() < 0 or h.max() > p // 2:
+        raise ValueError(f"harmonics must lie in 0..samples_per_period//2 = 0..{p // 2}, "
+                         f"got {int(h.min())}..{int(h.max())}")
+    return h.astype(np.int64)
+
+
+def synchronous_average(y: ArrayLike, fs: float, fundamental_hz: float,
+                        window: Sequence[float]) -> NDArray[np.float64]:
+    """Synchronous (period) average of ``y``: its repeatable one-period waveform.
+
+    The window ``[a, b)`` (samples ``i0 = round(a*fs) .. round(b*fs) - 1``) is cut
+    into ``n = floor((round(b*fs) - i0) / P)`` whole periods of
+    ``P = fs / fundamental_hz`` samples starting at ``i0``; the trailing partial
+    period is unused. The result is the sample-wise mean over those periods.
+
+    Parameters
+    ----------
+    y : array_like
+        1-D signal starting at t = 0 (e.g. the position error signal).
+    fs : float
+        Sampling frequency in Hz.
+    fundamental_hz : float
+        Fundamental frequency in Hz; ``fs / fundamental_hz`` must be an integer
+        within 1e-9 (see :func:`samples_per_period`).
+    window : (float, float)
+        Analysis window ``[t_start, t_end)`` in s; it must hold a whole period.
+
+    Returns
+    -------
+    ndarray
+        Shape ``(P,)``; element ``j`` is the mean of ``y[i0 + j + m*P]`` over
+        ``m = 0..n-1`` (the phase is referenced to the window start).
+
+    Raises
+    ------
+    ValueError
+        On an invalid signal or window, a non-integer ``samples_per_period``, or a
+        window shorter than one period.
+
+    Notes
+    -----
+    Uncorrelated noise of standard deviation ``sigma`` leaves an error of standard
+    deviation ``sigma / sqrt(n)`` on each sample of the average.
+    """
+    return _periods(y, fs, fundamental_hz, window).mean(axis=0)
+
+
+def repeatable_part(y: ArrayLike, fs: float, fundamental_hz: float,
+                    window: Sequence[float]) -> NDArray[np.float64]:
+    """Repeatable part (RRO) of ``y`` over the whole periods of ``window``.
+
+    Parameters
+    ----------
+    y : array_like
+        1-D signal starting at t = 0.
+    fs : float
+        Sampling frequency in Hz.
+    fundamental_hz : float
+        Fundamental frequency in Hz (``fs / fundamental_hz`` an integer ``P``).
+    window : (float, float)
+        Analysis window ``[t_start, t_end)`` in s.
+
+    Returns
+    -------
+    ndarray
+        Shape ``(n*P,)``: :func:`synchronous_average` tiled ``n`` times, aligned
+        with samples ``i0 .. i0 + n*P - 1`` of ``y`` (``i0 = round(t_start*fs)``,
+        ``n`` whole periods, as in :func:`synchronous_average`).
+    """
+    per = _periods(y, fs, fundamental_hz, window)
+    return np.tile(per.mean(axis=0), per.shape[0])
+
+
+def nonrepeatable_part(y: ArrayLike, fs: float, fundamental_hz: float,
+                       window: Sequence[float]) -> NDArray[np.float64]:
+    """Non-repeatable part (NRRO) of ``y`` over the whole periods of ``window``.
+
+    Parameters
+    ----------
+    y : array_like
+        1-D signal starting at t = 0.
+    fs : float
+        Sampling frequency in Hz.
+    fundamental_hz : float
+        Fundamental frequency in Hz (``fs / fundamental_hz`` an integer ``P``).
+    window : (float, float)
+        Analysis window ``[t_start, t_end)`` in s.
+
+    Returns
+    -------
+    ndarray
+        Shape ``(n*P,)``: ``y[i0 : i0 + n*P]`` minus :func:`repeatable_part`. Its
+        synchronous average is zero, and it is orthogonal to any ``P``-periodic
+        signal over the ``n`` periods.
+    """
+    per = _periods(y, fs, fundamental_hz, window)
+    return (per - per.mean(axis=0)).ravel()
+
+
+def harmonic_amplitudes(y: ArrayLike, fs: float, fundamental_hz: float,
+                        harmonics: ArrayLike, window: Sequence[float]
+                        ) -> NDArray[np.float64]:
+    """Peak amplitude of harmonics of ``fundamental_hz`` over whole periods (exact DFT).
+
+    Over the ``n`` whole periods of ``window`` (``M = n*P`` samples, see
+    :func:`synchronous_average`) harmonic ``h`` falls exactly on DFT bin ``h*n``, so
+    there is no leakage: ``y = A*sin(2*pi*h*f0*t + phi)`` gives ``A`` (to rounding)
+    at ``h`` and 0 at every other harmonic. With ``X_h = sum_k y[i0+k]
+    exp(-2j*pi*h*k/P)`` over the ``M`` samples, the amplitude is ``2*|X_h|/M`` for
+    ``0 < h < P/2``, and ``|X_h|/M`` for ``h = 0`` (the magnitude of the mean) and
+    ``h = P/2`` (``P`` even: the amplitude of the alternating component). It is
+    computed as the DFT of the synchronous average, which is the same sum.
+
+    Parameters
+    ----------
+    y : array_like
+        1-D signal starting at t = 0.
+    fs : float
+        Sampling frequency in Hz.
+    fundamental_hz : float
+        Fundamental frequency in Hz (``fs / fundamental_hz`` an integer ``P``).
+    harmonics : int or array_like of int
+        Harmonic numbers, each in ``0 .. P//2``.
+    window : (float, float)
+        Analysis window ``[t_start, t_end)`` in s.
+
+    Returns
+    -------
+    ndarray
+        Amplitudes (peak, units of ``y``), one per harmonic, shape ``(n_harmonics,)``.
+
+    Raises
+    ------
+    ValueError
+        On an invalid signal or window, a non-integer ``samples_per_period``, or
+        harmonic numbers that are not integers in ``0 .. P//2``.
+    """
+    per = _periods(y, fs, fundamental_hz, window)
+    p = per.shape[1]
+    h = _harmonics(harmonics, p)
+    spec = np.abs(np.fft.rfft(per.mean(axis=0)))[h]
+    scale = np.where((h == 0) | (2 * h == p), 1.0, 2.0) / p
+    return spec * scale
+
+
+@dataclass(frozen=True)
+class RunoutSigma:
+    """3-sigma runout values from :func:`runout_three_sigma` (units of the signal).
+
+    Attributes
+    ----------
+    total : float
+        3 sigma of the signal over the whole periods.
+    rro : float
+        3 sigma of the repeatable part (repeatable runout).
+    nrro : float
+        3 sigma of the non-repeatable part (non-repeatable runout).
+    n_periods : int
+        Number of whole periods used.
+    """
+
+    total: float
+    rro: float
+    nrro: float
+    n_periods: int
+
+
+def runout_three_sigma(y: ArrayLike, fs: float, fundamental_hz: float,
+                       window: Sequence[float]) -> RunoutSigma:
+    """3-sigma of the total, repeatable (RRO) and non-repeatable (NRRO) runout.
+
+    Over the ``n`` whole periods of ``window`` (see :func:`synchronous_average`),
+    each value is ``3 * std(., ddof=0)`` (the population standard deviation, as
+    :func:`three_sigma`) of, respectively, the signal, :func:`repeatable_part` and
+    :func:`nonrepeatable_part`. The parts are orthogonal, so
+    ``total**2 = rro**2 + nrro**2`` (to rounding).
+
+    Parameters
+    ----------
+    y : array_like
+        1-D signal starting at t = 0 (e.g. the position error signal).
+    fs : float
+        Sampling frequency in Hz.
+    fundamental_hz : float
+        Fundamental frequency in Hz (``fs / fundamental_hz`` an integer ``P``).
+    window : (float, float)
+        Analysis window ``[t_start, t_end)`` in s.
+
+    Returns
+    -------
+    RunoutSigma
+        ``total``, ``rro``, ``nrro`` and ``n_periods``.
+
+    Notes
+    -----
+    The repeatable part is estimated by the synchronous average, so NRRO of
+    variance ``s**2`` adds about ``s**2 / n`` to ``(rro/3)**2`` (and removes it from
+    ``(nrro/3)**2``); no correction is applied. The 3 sigma of the tiled repeatable
+    part equals that of the one-period average, which is what is computed.
+    """
+    per = _periods(y, fs, fundamental_hz, window)
+    avg = per.mean(axis=0)
+    return RunoutSigma(total=3.0 * float(np.std(per, ddof=0)),
+                       rro=3.0 * float(np.std(avg, ddof=0)),
+                       nrro=3.0 * float(np.std(per - avg, ddof=0)),
+                       n_periods=int(per.shape[0]))
+
+
+def harmonic_attenuation_db(y_ol: ArrayLike, y_cl: ArrayLike, fs: float,
+                            fundamental_hz: float, harmonics: ArrayLike,
+                            window: Sequence[float]) -> NDArray[np.float64]:
+    """Per-harmonic attenuation ``20*log10(amp_ol / amp_cl)`` in dB.
+
+    Both amplitudes are :func:`harmonic_amplitudes` over the same whole periods of
+    ``window``.
+
+    Parameters
+    ----------
+    y_ol, y_cl : array_like
+        Open- and closed-loop records (1-D, from t = 0).
+    fs : float
+        Sampling frequency in Hz.
+    fundamental_hz : float
+        Fundamental frequency in Hz (``fs / fundamental_hz`` an integer ``P``).
+    harmonics : int or array_like of int
+        Harmonic numbers, each in ``0 .. P//2``.
+    window : (float, float)
+        Analysis window ``[t_start, t_end)`` in s.
+
+    Returns
+    -------
+    ndarray
+        Attenuation in dB per harmonic; ``+inf`` where ``amp_cl`` is exactly 0.
+
+    Raises
+    ------
+    ValueError
+        As :func:`harmonic_amplitudes`, and when ``y_ol`` has an amplitude of
+        exactly 0 at a requested harmonic.
+    """
+    per_ol = _periods(y_ol, fs, fundamental_hz, window, "y_ol")
+    per_cl = _periods(y_cl, fs, fundamental_hz, window, "y_cl")
+    p = per_ol.shape[1]
+    h = _harmonics(harmonics, p)
+    a_ol = np.abs(np.fft.rfft(per_ol.mean(axis=0)))[h]
+    a_cl = np.abs(np.fft.rfft(per_cl.mean(axis=0)))[h]   # common scale factors cancel
+    if np.any(a_ol == 0.0):
+        raise ValueError("y_ol has zero amplitude at harmonic(s) "
+                         f"{h[a_ol == 0.0].tolist()}")
+    out = np.full(h.size, math.inf)
+    nz = a_cl > 0.0
+    out[nz] = 20.0 * np.log10(a_ol[nz] / a_cl[nz])
+    return out
 
 
 # --------------------------------------------------------------------------- BSI

@@ -553,3 +553,392 @@ def test_end_to_end_chen_style_figures():
     assert ratio == pytest.approx(1.0, abs=0.15)
     assert m.transient_score_pct(ratio) == 100.0
     assert 0.0 < td < 2.0
+
+
+# ----------------------------------------------------------------------- configurable GIPSA windows
+def golden_records():
+    """Fixed OL/CL pairs whose metrics were recorded before the windows became parameters."""
+    y_ol = random_record(80)
+    y_cl = 0.05 * random_record(81) + 2e-3 * np.sin(np.arange(N20) / 5.0)
+    d_ol = tone_record([55.0, 75.0, 90.0], [0.1, 0.05, 0.02], seed=82)
+    d_cl = (0.02 * tone_record([55.0, 75.0, 90.0], [0.1, 0.05, 0.02], seed=83)
+            + tone_record([76.0], [1e-3], seed=84))
+    return y_ol, y_cl, d_ol, d_cl
+
+
+def test_defaults_reproduce_recorded_values():
+    # values produced by the module before window_s / transient_window / residual_window_s /
+    # sigma_window_s / half_band_hz existed (the level tables must not move by 1e-12)
+    y_ol, y_cl, d_ol, d_cl = golden_records()
+    assert m.global_attenuation(y_ol, y_cl, FS) == pytest.approx(0.01998085397146992, rel=0, abs=1e-12)
+    assert m.global_attenuation(y_ol, y_cl, FS, 15.0) == pytest.approx(-0.23937386977231803, rel=0, abs=1e-12)
+    assert m.transient_ratio(y_ol, FS) == pytest.approx(1.206152841219066, rel=1e-13)
+    assert m.transient_ratio(y_ol, FS, gipsa_indexing=True) == pytest.approx(1.2056046452438725, rel=1e-13)
+    assert m.transient_duration(y_ol, FS) == pytest.approx(1.5700000000000003, rel=0, abs=1e-12)
+    np.testing.assert_allclose(m.disturbance_attenuation(d_ol, d_cl, FS, [55.0, 75.0, 90.0]),
+                               [33.95978506648367, 32.60951883993232, 33.96801521687561],
+                               rtol=0, atol=1e-12)
+    ma, f_ma = m.max_amplification(d_ol, d_cl, FS)
+    assert ma == pytest.approx(16.90377721499479, rel=0, abs=1e-12) and f_ma == 78.125
+
+
+def test_explicit_defaults_are_bit_identical():
+    y_ol, y_cl, d_ol, d_cl = golden_records()
+    # the old formula, same operations: bit-identical on any machine
+    i0, i1 = 13600, 16000
+    s_ol = y_ol[i0:i1] - y_ol[:i1].mean()
+    s_cl = y_cl[i0:i1] - y_cl[:i1].mean()
+    ga_old = 20.0 * math.log10(float(np.dot(s_ol, s_ol)) / float(np.dot(s_cl, s_cl)))
+    assert m.global_attenuation(y_ol, y_cl, FS) == ga_old
+    assert m.global_attenuation(y_ol, y_cl, FS, t_off=20.0, window_s=3.0) == ga_old
+    for gi in (False, True):
+        assert (m.transient_ratio(y_ol, FS, 5.0, 20.0, gi, transient_window=(2.0, 5.0),
+                                  residual_window_s=3.0)
+                == m.transient_ratio(y_ol, FS, 5.0, 20.0, gi))
+    yc = y_ol - y_ol[:N20].mean()
+    tr_old = float(np.dot(yc[5600:8000], yc[5600:8000])) / float(np.dot(yc[13600:16000], yc[13600:16000]))
+    assert m.transient_ratio(y_ol, FS) == tr_old
+    assert m.transient_duration(y_ol, FS, 5.0, 20.0, sigma_window_s=3.0) == m.transient_duration(y_ol, FS)
+    np.testing.assert_array_equal(
+        m.disturbance_attenuation(d_ol, d_cl, FS, [55.0, 75.0, 90.0], (16.0, 19.0), 512, 2.0),
+        m.disturbance_attenuation(d_ol, d_cl, FS, [55.0, 75.0, 90.0]))
+
+
+def test_ga_window_s_known_norms():
+    # OL: +-1, +-5 on [17,18), +-2 on [18,20); CL: +-1, +-0.02 on [18,20). Means are 0.
+    y_ol = piecewise_alternating(FS, [(0, 17, 1.0), (17, 18, 5.0), (18, 20, 2.0)])
+    y_cl = piecewise_alternating(FS, [(0, 18, 1.0), (18, 20, 0.02)])
+    # last 2 s: N2_ol = 1600*4, N2_cl = 1600*4e-4
+    assert m.global_attenuation(y_ol, y_cl, FS, window_s=2.0) == pytest.approx(80.0, abs=1e-9)
+    # last 3 s (default): N2_ol = 800*25 + 1600*4, N2_cl = 800*1 + 1600*4e-4
+    expected3 = 20 * math.log10((800 * 25 + 1600 * 4) / (800 + 1600 * 4e-4))
+    assert m.global_attenuation(y_ol, y_cl, FS) == pytest.approx(expected3, abs=1e-9)
+    # a 10-s GA at t_off = 15 on [5, 15): N2_ol = 8000*1, N2_cl = 8000*1 -> 0 dB
+    assert m.global_attenuation(y_ol, y_cl, FS, t_off=15.0, window_s=10.0) == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"window_s": 0.0}, "window_s"), ({"window_s": -1.0}, "window_s"),
+    ({"window_s": float("nan")}, "window_s"), ({"window_s": 21.0}, "t_off"),
+])
+def test_ga_window_s_rejects(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        m.global_attenuation(random_record(4), random_record(5), FS, **kwargs)
+
+
+def test_transient_ratio_custom_windows():
+    y = piecewise_alternating(FS, STEP) + 0.25
+    # [t_on+1, t_on+4) = [6, 9): 800*25 + 1600*9; residual [18, 20): 1600*4
+    got = m.transient_ratio(y, FS, transient_window=(1.0, 4.0), residual_window_s=2.0)
+    assert got == pytest.approx((800 * 25 + 1600 * 9) / (1600 * 4), rel=1e-12)
+    # gipsa_indexing shifts both windows one sample: 4799..7198 holds 801 samples of +-5
+    # and 1599 of +-3; the residual 14399..15998 is still all +-2
+    got_g = m.transient_ratio(y, FS, gipsa_indexing=True, transient_window=(1.0, 4.0),
+                              residual_window_s=2.0)
+    assert got_g == pytest.approx((801 * 25 + 1599 * 9) / (1600 * 4), rel=1e-12)
+    # a transient window ending exactly at t_off is allowed (t_off >= t_on + b)
+    assert m.transient_ratio(y, FS, t_on=5.0, t_off=20.0, transient_window=(12.0, 15.0)) == pytest.approx(1.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"transient_window": (2.0, 15.5)}, "t_off"),        # ends after t_off
+    ({"transient_window": (3.0, 2.0)}, "transient_window"),
+    ({"transient_window": (-1.0, 2.0)}, "transient_window"),
+    ({"transient_window": (2.0,)}, "transient_window"),
+    ({"residual_window_s": 0.0}, "residual_window_s"),
+    ({"residual_window_s": 25.0}, "residual_window_s"),
+])
+def test_transient_ratio_window_rejects(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        m.transient_ratio(random_record(22), FS, **kwargs)
+
+
+def test_transient_duration_sigma_window():
+    # +-1, +-10 on [5, 6.5), +-3 on [6.5, 18), +-1 on [18, 20); the mean is 0.
+    y = piecewise_alternating(FS, [(0, 5, 1.0), (5, 6.5, 10.0), (6.5, 18, 3.0), (18, 20, 1.0)])
+    # 3-s sigma ~ 1.915 (800 x 9 and 1600 x 1): +-3 <= 2.17 sigma from 6.5 s on
+    assert m.transient_duration(y, FS) == pytest.approx(1.5, abs=1e-12)
+    # 2-s sigma ~ 1.0003: +-3 fails, the first pass is at 18 s
+    assert m.transient_duration(y, FS, sigma_window_s=2.0) == pytest.approx(13.0, abs=1e-12)
+    assert brute_transient_duration(y, FS, 5.0, 20.0) == pytest.approx(1.5, abs=1e-12)
+    for bad in (0.0, -3.0, float("inf")):
+        with pytest.raises(ValueError, match="sigma_window_s"):
+            m.transient_duration(y, FS, sigma_window_s=bad)
+    with pytest.raises(ValueError, match="t_end"):
+        m.transient_duration(y, FS, t_on=1.0, t_end=4.0, sigma_window_s=5.0)
+
+
+def test_da_half_band_parameter():
+    y_ol = tone_record([75.3], [0.1])
+    y_cl = 1e-2 * y_ol
+    # +-2 Hz default and a narrow +-0.5 Hz band (only the 75 Hz bin) both find the tone
+    assert m.disturbance_attenuation(y_ol, y_cl, FS, [75.3], half_band_hz=0.5)[0] == pytest.approx(40.0, abs=1e-9)
+    # a 0.7 Hz band around 76.2 Hz holds only the 76.5625 Hz bin: DA read there, not at the peak
+    _, p_ol = m.psd_db(y_ol[12800:15200], FS)
+    y_cl2 = y_cl + tone_record([76.5625], [1e-3], seed=53, noise=0.0)
+    _, p_cl2 = m.psd_db(y_cl2[12800:15200], FS)
+    da = m.disturbance_attenuation(y_ol, y_cl2, FS, [76.2], half_band_hz=0.7)
+    assert da[0] == pytest.approx(p_ol[49] - p_cl2[49], abs=1e-12)
+    # the default +-2 Hz band reaches the open-loop peak at 75 Hz (bin 48)
+    da2 = m.disturbance_attenuation(y_ol, y_cl2, FS, [76.2])
+    assert da2[0] == pytest.approx(p_ol[48] - p_cl2[48], abs=1e-12)
+    assert abs(da2[0] - da[0]) > 1.0
+    with pytest.raises(ValueError, match="freqs_hz"):
+        m.disturbance_attenuation(y_ol, y_cl, FS, [75.8], half_band_hz=0.5)   # bins 75, 76.56
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="half_band_hz"):
+            m.disturbance_attenuation(y_ol, y_cl, FS, [75.0], half_band_hz=bad)
+
+
+# ----------------------------------------------------------------------- spectral defaults
+def test_spectral_defaults_gipsa_values():
+    for tones in ([50.0], [95.0], [50.0, 70.0], [55.0, 75.0], [50.0, 65.0, 80.0],
+                  [65.0, 80.0, 95.0], [50.0, 65.0, 80.0, 95.0], []):
+        sd = m.spectral_defaults(800.0, 3.0, tones)
+        assert sd.nfft == 512 and type(sd.nfft) is int
+        assert sd.da_half_band_hz == 2.0
+        assert sd.bin_width_hz == 1.5625
+        assert sd.n_segments == 8                 # fix((2400 - 256)/256), as psd_db
+    assert m.spectral_defaults(800.0, 3.0, 70.0).nfft == 512        # scalar tone
+
+
+def test_spectral_defaults_wafer_stage():
+    # 2.5 kHz, tones 18..90 Hz spaced >= 5 Hz: bins <= 5/4 Hz -> nfft 2048
+    sd = m.spectral_defaults(2500.0, 3.0, [18.0, 23.0, 28.0, 45.0, 60.0, 90.0])
+    assert sd.nfft == 2048
+    assert sd.bin_width_hz == 2500.0 / 2048 and sd.bin_width_hz <= 5.0 / 4
+    assert sd.da_half_band_hz == pytest.approx(1.28 * 2500.0 / 2048, rel=1e-15)
+    assert sd.da_half_band_hz <= 5.0 / 3
+    assert sd.n_segments == 6 >= 4
+    # widely spaced tones keep the 1.5625-Hz target: 2500/2048 is the coarsest power of two
+    assert m.spectral_defaults(2500.0, 3.0, [22.0, 60.0]).nfft == 2048
+    # tones 2 Hz apart need 0.5-Hz bins (nfft 8192), which 3 s cannot hold 4 times
+    with pytest.raises(ValueError, match=r"window_s = 3 s is too short.*window_s >= 8\.192 s"):
+        m.spectral_defaults(2500.0, 3.0, [22.0, 24.0])
+    assert m.spectral_defaults(2500.0, 8.192, [22.0, 24.0]).nfft == 8192
+
+
+def test_spectral_defaults_hdd():
+    harmonics = 120.0 * np.arange(1, 59)
+    sd = m.spectral_defaults(41760.0, 3.0, harmonics)
+    assert sd.nfft == 32768 and sd.bin_width_hz == 41760.0 / 32768
+    assert sd.da_half_band_hz == pytest.approx(1.28 * 41760.0 / 32768, rel=1e-15)
+    assert sd.da_half_band_hz < 120.0 / 3 and sd.bin_width_hz < 120.0 / 4
+    assert sd.n_segments == 6
+    # a coarser wanted resolution is honoured, down to the spacing's limit of 30-Hz bins
+    assert m.spectral_defaults(41760.0, 3.0, harmonics, bin_hz=1e9).nfft == 2048   # 20.4 Hz bins
+    # every harmonic has a bin strictly inside its band, and bands of neighbours are disjoint
+    freqs = np.arange(sd.nfft // 2 + 1) * sd.bin_width_hz
+    for h in harmonics:
+        assert np.any(np.abs(freqs - h) < sd.da_half_band_hz)
+    assert 2 * sd.da_half_band_hz < 120.0
+
+
+def test_spectral_defaults_short_window_relaxes_bin_hz():
+    # 1 s at 800 Hz cannot hold 4 segments of 512: nfft 256 (5 segments), band 4 Hz
+    sd = m.spectral_defaults(800.0, 1.0, [70.0])
+    assert (sd.nfft, sd.da_half_band_hz, sd.n_segments) == (256, 4.0, 5)
+    # ... but never beyond what the spacing needs: 10-Hz spacing needs bins <= 2.5 Hz
+    with pytest.raises(ValueError, match=r"too short.*window_s >= 1\.6 s"):
+        m.spectral_defaults(800.0, 1.0, [60.0, 70.0])
+    assert m.spectral_defaults(800.0, 3.0, [70.0], min_segments=9).nfft == 256
+
+
+@pytest.mark.parametrize("args, kwargs, name", [
+    ((0.0, 3.0), {}, "fs"), ((800.0, 0.0), {}, "window_s"), ((800.0, 3.0, [0.0]), {}, "tones_hz"),
+    ((800.0, 3.0, [450.0]), {}, "tones_hz"), ((800.0, 3.0, [np.nan]), {}, "tones_hz"),
+    ((800.0, 3.0, [[50.0, 60.0]]), {}, "tones_hz"), ((800.0, 3.0), {"bin_hz": 0.0}, "bin_hz"),
+    ((800.0, 3.0), {"search_bins": 0.5}, "search_bins"),
+    ((800.0, 3.0), {"min_segments": 0}, "min_segments"),
+    ((800.0, 3.0), {"min_segments": 2.5}, "min_segments"),
+    ((800.0, 0.001), {}, "window_s"),
+])
+def test_spectral_defaults_rejects(args, kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        m.spectral_defaults(*args, **kwargs)
+
+
+def test_da_gipsa_defaults_miss_tones_at_other_rates():
+    t = np.arange(7500) / 2500.0
+    y = np.sin(2 * np.pi * 22.0 * t)
+    with pytest.raises(ValueError, match="freqs_hz"):      # 4.9-Hz bins: none within 2 Hz of 22
+        m.disturbance_attenuation(y, y, 2500.0, [22.0], window=(0.0, 3.0))
+    t = np.arange(125280) / 41760.0
+    y = np.sin(2 * np.pi * 120.0 * t)
+    with pytest.raises(ValueError, match="freqs_hz"):      # 81.6-Hz bins
+        m.disturbance_attenuation(y, y, 41760.0, [120.0], window=(0.0, 3.0))
+
+
+def test_da_wafer_stage_with_spectral_defaults():
+    fs, tones = 2500.0, np.array([22.0, 27.0, 45.0, 90.0])
+    att_db = np.array([30.0, 25.0, 40.0, 20.0])
+    t = np.arange(int(4 * fs)) / fs
+    rng = np.random.default_rng(90)
+    noise = 1e-6 * rng.standard_normal(t.size)
+    parts = [0.01 * np.sin(2 * np.pi * f * t + 0.4 * f) for f in tones]
+    y_ol = noise + sum(parts)
+    y_cl = noise + sum(p * 10 ** (-a / 20) for p, a in zip(parts, att_db))
+    sd = m.spectral_defaults(fs, 3.0, tones)
+    da = m.disturbance_attenuation(y_ol, y_cl, fs, tones, window=(0.5, 3.5), nfft=sd.nfft,
+                                   half_band_hz=sd.da_half_band_hz)
+    np.testing.assert_allclose(da, att_db, atol=0.1)
+
+
+def test_da_hdd_harmonics_with_spectral_defaults():
+    fs, f0 = 41760.0, 120.0
+    h = np.arange(1, 59)
+    att_db = 20.0 + 5.0 * (h % 5)                     # 20..40 dB
+    k = np.arange(int(3 * fs))
+    rng = np.random.default_rng(91)
+    amp = 1e-2 / np.sqrt(h)
+    phase = rng.uniform(0, 2 * np.pi, h.size)
+    waves = np.sin(2 * np.pi * np.outer(h, k) / 348.0 + phase[:, None])   # (58, N)
+    noise = 1e-7 * rng.standard_normal(k.size)
+    y_ol = noise + amp @ waves
+    y_cl = noise + (amp * 10 ** (-att_db / 20)) @ waves
+    sd = m.spectral_defaults(fs, 3.0, f0 * h)
+    da = m.disturbance_attenuation(y_ol, y_cl, fs, f0 * h, window=(0.0, 3.0), nfft=sd.nfft,
+                                   half_band_hz=sd.da_half_band_hz)
+    np.testing.assert_allclose(da, att_db, atol=0.1)
+    for j in (0, 1, 9, 28, 57):                           # harmonics 1, 2, 10, 29, 58
+        assert abs(da[j] - att_db[j]) < 0.1
+    # the exact per-harmonic measure agrees (3 s = 360 whole revolutions)
+    hat = m.harmonic_attenuation_db(y_ol, y_cl, fs, f0, h, (0.0, 3.0))
+    np.testing.assert_allclose(hat, att_db, atol=1e-3)
+
+
+# ----------------------------------------------------------------------- harmonic (RRO / NRRO)
+FS_HDD, F0_HDD, P_HDD = 41760.0, 120.0, 348
+
+
+def one_period(components, p=P_HDD):
+    """One period of sum A*sin(2*pi*h*j/p + phi) for (h, A, phi) in components."""
+    j = np.arange(p)
+    return sum(a * np.sin(2 * np.pi * h * j / p + phi) for h, a, phi in components)
+
+
+def test_samples_per_period():
+    assert m.samples_per_period(FS_HDD, F0_HDD) == 348
+    assert m.samples_per_period(FS_HDD, FS_HDD / 348) == 348
+    assert m.samples_per_period(2500.0, 125.0) == 20
+    for f0 in (121.0, 120.0 * (1 + 1e-8), 41760.0):
+        with pytest.raises(ValueError, match="samples_per_period"):
+            m.samples_per_period(FS_HDD, f0)
+    with pytest.raises(ValueError, match="fundamental_hz"):
+        m.samples_per_period(FS_HDD, 0.0)
+    y = np.zeros(41760)
+    for fn in (m.synchronous_average, m.repeatable_part, m.nonrepeatable_part, m.runout_three_sigma):
+        with pytest.raises(ValueError, match="samples_per_period"):
+            fn(y, FS_HDD, 121.0, (0.0, 0.5))
+    with pytest.raises(ValueError, match="samples_per_period"):
+        m.harmonic_amplitudes(y, FS_HDD, 119.5, [1], (0.0, 0.5))
+
+
+def test_synchronous_average_recovers_periodic_part():
+    n_per, sigma = 60, 0.01
+    comps = [(1, 1.0, 0.2), (2, 0.3, 1.0), (5, 0.1, -0.5), (58, 0.02, 2.0)]
+    k = np.arange(n_per * P_HDD + 100)
+    t = k / FS_HDD
+    periodic = sum(a * np.sin(2 * np.pi * h * F0_HDD * t + phi) for h, a, phi in comps)
+    rng = np.random.default_rng(100)
+    y = periodic + sigma * rng.standard_normal(k.size)
+    window = (0.0, n_per * P_HDD / FS_HDD)                 # exactly 60 revolutions
+    avg = m.synchronous_average(y, FS_HDD, F0_HDD, window)
+    assert avg.shape == (P_HDD,)
+    err = avg - one_period(comps)
+    bound = sigma / math.sqrt(n_per)
+    assert 0.85 < math.sqrt(np.mean(err ** 2)) / bound < 1.15
+    assert np.max(np.abs(err)) < 5 * bound
+    # window starting 100 samples in, with a trailing partial period: phase follows the start
+    avg2 = m.synchronous_average(y, FS_HDD, F0_HDD, (100 / FS_HDD, 0.5))
+    assert np.max(np.abs(avg2 - np.roll(one_period(comps), -100))) < 5 * sigma / math.sqrt(59)
+    # samples after the last whole period are unused
+    i_end = 100 + ((20880 - 100) // P_HDD) * P_HDD
+    y2 = y.copy()
+    y2[i_end:] = 1e6
+    np.testing.assert_array_equal(m.synchronous_average(y2, FS_HDD, F0_HDD, (100 / FS_HDD, 0.5)), avg2)
+
+
+def test_repeatable_nonrepeatable_parts():
+    rng = np.random.default_rng(101)
+    y = np.tile(one_period([(3, 0.5, 0.1)]), 12) + 0.05 * rng.standard_normal(12 * P_HDD)
+    window = (0.0, 10.5 * P_HDD / FS_HDD)                  # 10 whole periods
+    rro = m.repeatable_part(y, FS_HDD, F0_HDD, window)
+    nrro = m.nonrepeatable_part(y, FS_HDD, F0_HDD, window)
+    assert rro.shape == nrro.shape == (10 * P_HDD,)
+    np.testing.assert_allclose(rro + nrro, y[:10 * P_HDD], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(rro[:P_HDD], rro[5 * P_HDD:6 * P_HDD])
+    np.testing.assert_allclose(nrro.reshape(10, P_HDD).mean(axis=0), 0.0, atol=1e-15)
+    assert abs(float(np.dot(rro, nrro))) < 1e-12
+
+
+def test_runout_of_pure_sine():
+    amp = 2.5
+    y = np.tile(one_period([(7, amp, 0.3)]), 25)
+    r = m.runout_three_sigma(y, FS_HDD, F0_HDD, (0.0, 20 * P_HDD / FS_HDD))
+    assert r.n_periods == 20
+    assert r.rro == pytest.approx(3 * amp / math.sqrt(2), rel=1e-12)
+    assert r.total == pytest.approx(3 * amp / math.sqrt(2), rel=1e-12)
+    assert r.nrro < 1e-12
+    assert np.max(np.abs(m.nonrepeatable_part(y, FS_HDD, F0_HDD, (0.0, 0.1)))) < 1e-12
+
+
+def test_runout_with_noise():
+    n_per, sigma = 60, 0.02
+    comps = [(1, 0.4, 0.0), (4, 0.1, 1.0)]
+    rng = np.random.default_rng(102)
+    y = np.tile(one_period(comps), n_per) + sigma * rng.standard_normal(n_per * P_HDD)
+    r = m.runout_three_sigma(y, FS_HDD, F0_HDD, (0.0, 0.5))
+    assert r.n_periods == n_per
+    assert r.total ** 2 == pytest.approx(r.rro ** 2 + r.nrro ** 2, rel=1e-12)
+    assert r.total == pytest.approx(m.three_sigma(y), rel=1e-12)
+    # NRRO variance sigma^2 (1 - 1/n); RRO variance sum A^2/2 + sigma^2/n
+    assert r.nrro == pytest.approx(3 * sigma * math.sqrt(1 - 1 / n_per), rel=0.02)
+    assert r.rro == pytest.approx(3 * math.sqrt(0.4 ** 2 / 2 + 0.1 ** 2 / 2 + sigma ** 2 / n_per), rel=0.01)
+
+
+def test_harmonic_amplitudes_exact():
+    j = np.arange(P_HDD)
+    one = (0.3 + one_period([(1, 1.0, 0.4), (3, 0.25, -1.2), (58, 0.01, 2.2)])
+           + 0.05 * np.cos(np.pi * j))                     # harmonic 174 = P/2
+    y = np.tile(one, 30)
+    h = [0, 1, 2, 3, 58, 100, 173, 174]
+    want = [0.3, 1.0, 0.0, 0.25, 0.01, 0.0, 0.0, 0.05]
+    got = m.harmonic_amplitudes(y, FS_HDD, F0_HDD, h, (0.0, 30 * P_HDD / FS_HDD))
+    assert got.shape == (8,)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    # phase-independent: a window starting mid-period gives the same amplitudes
+    got2 = m.harmonic_amplitudes(y, FS_HDD, F0_HDD, h, (123 / FS_HDD, 25 * P_HDD / FS_HDD))
+    np.testing.assert_allclose(got2, want, rtol=0, atol=1e-12)
+    # scalar harmonic; a sine built from t = k/fs (periodic to rounding)
+    t = np.arange(40 * P_HDD) / FS_HDD
+    s = 0.7 * np.sin(2 * np.pi * 10 * F0_HDD * t + 0.1)
+    assert m.harmonic_amplitudes(s, FS_HDD, F0_HDD, 10, (0.0, 40 * P_HDD / FS_HDD))[0] == pytest.approx(0.7, abs=1e-9)
+    assert m.harmonic_amplitudes(s, FS_HDD, F0_HDD, 11.0, (0.0, 40 * P_HDD / FS_HDD))[0] < 1e-9
+
+
+@pytest.mark.parametrize("harmonics, window, name", [
+    ([175], (0.0, 0.1), "harmonics"), ([2.5], (0.0, 0.1), "harmonics"), ([], (0.0, 0.1), "harmonics"),
+    ([-1], (0.0, 0.1), "harmonics"), ([np.nan], (0.0, 0.1), "harmonics"),
+    ([1], (0.0, 300 / 41760.0), "period"), ([1], (0.1, 0.05), "window"), ([1], (0.0, 2.0), "y"),
+])
+def test_harmonic_amplitudes_rejects(harmonics, window, name):
+    y = np.tile(one_period([(1, 1.0, 0.0)]), 20)
+    with pytest.raises(ValueError, match=name):
+        m.harmonic_amplitudes(y, FS_HDD, F0_HDD, harmonics, window)
+
+
+def test_harmonic_attenuation_db():
+    ol = np.tile(one_period([(1, 1.0, 0.0), (2, 0.5, 1.0), (9, 0.2, 2.0)]), 10)
+    cl = np.tile(one_period([(1, 0.01, 0.5), (2, 0.5 * 10 ** -1.5, -1.0)]), 10)
+    window = (0.0, 10 * P_HDD / FS_HDD)
+    att = m.harmonic_attenuation_db(ol, cl, FS_HDD, F0_HDD, [1, 2], window)
+    np.testing.assert_allclose(att, [40.0, 30.0], atol=1e-9)
+    att0 = m.harmonic_attenuation_db(ol, np.zeros_like(ol), FS_HDD, F0_HDD, [1, 9], window)
+    np.testing.assert_array_equal(att0, [math.inf, math.inf])
+    with pytest.raises(ValueError, match="y_ol"):
+        m.harmonic_attenuation_db(np.zeros_like(ol), ol, FS_HDD, F0_HDD, [1, 2], window)
+    with pytest.raises(ValueError, match="y_cl"):
+        m.harmonic_attenuation_db(ol, cl[:100], FS_HDD, F0_HDD, [1], window)
+    with pytest.raises(ValueError, match="harmonics"):
+        m.harmonic_attenuation_db(ol, cl, FS_HDD, F0_HDD, [200], window)
