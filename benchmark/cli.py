@@ -9,17 +9,29 @@ Usage::
     python -m benchmark inverse [--plant NAME] [--plant-data DIR] [--m M] [--order N] [--published FILE]
     python -m benchmark bias [--plant-data DIR] [--param KEY=VALUE ...]
 
-Errors a user can cause print one line and exit with status 2.
+Exit status: 0 success; 1 ``check`` found violations; 2 a user error (one line on
+stderr, no traceback: an unknown name, a malformed file or argument); 3 ``run``
+finished but some rows failed (their ``error`` column says why; every other row is
+written); 130 interrupted.
 """
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 from pathlib import Path
 
-from .errors import BenchmarkError, ConfigError
+from .errors import BenchmarkError, ConfigError, UsageError
 
-__all__ = ["main", "parse_params"]
+__all__ = ["main", "parse_params", "EXIT_VIOLATIONS", "EXIT_USAGE", "EXIT_FAILED_ROWS"]
+
+EXIT_VIOLATIONS = 1
+"""``check`` found threshold violations."""
+EXIT_USAGE = 2
+"""A user error: one line on stderr."""
+EXIT_FAILED_ROWS = 3
+"""``run`` completed, but at least one row has an ``error``."""
 
 TERMINAL_COLUMNS = ["test_id", "algorithm_label", "ga_db", "ga_noise_only_db", "da_min_db", "ma_db",
                     "ma_hz", "t_ratio", "us_per_sample", "error"]
@@ -30,14 +42,20 @@ def parse_params(items: list[str], algorithms: list[str]) -> dict[str, dict]:
 
     A plain ``KEY=VALUE`` applies to every selected algorithm that is not ``baseline``.
     """
+    from .registry import algorithm_names
+
     out: dict[str, dict] = {name: {} for name in algorithms}
+    registered = algorithm_names()
     for item in items:
         if "=" not in item:
             raise ConfigError("--param", item, "KEY=VALUE or ALGORITHM.KEY=VALUE")
         key, value = item.split("=", 1)
         targets = [n for n in algorithms if n != "baseline"]
-        for name in sorted(algorithms, key=len, reverse=True):
+        for name in sorted(set(registered) | set(algorithms), key=len, reverse=True):
             if key.startswith(name + "."):
+                if name not in algorithms:
+                    raise UsageError("--param", item, f"a parameter of a selected algorithm; '{name}' is not "
+                                                      f"selected (--algorithm {' --algorithm '.join(algorithms)})")
                 key, targets = key[len(name) + 1:], [name]
                 break
         if not targets:
@@ -68,9 +86,17 @@ def _cmd_list(args) -> int:
         cls = algorithm_class(name)
         params = ", ".join(f"{k}={v!r}" for k, v in cls.defaults.items())
         print(f"  {name:18s} {cls.summary}" + (f"\n  {'':18s} params: {params}" if params else ""))
+    from .config import read_toml
+    from .registry import plant_file
+
     print("plants:")
     for name in plant_names():
-        print(f"  {name}")
+        table = read_toml(plant_file(name)).table("plant")
+        fs = table.data.get("fs", "?")
+        band = table.data.get("band_hz", [])
+        band_text = f", band {band[0]:g}-{band[1]:g} Hz" if len(band) == 2 else ""
+        print(f"  {name:26s} {table.data.get('description', '')} (fs {fs:g} Hz{band_text}, "
+              f"builder {table.data.get('builder', '?')})" if isinstance(fs, (int, float)) else f"  {name}")
     print("suites:")
     for name in suite_names():
         print(f"  {name}")
@@ -84,13 +110,18 @@ def _cmd_run(args) -> int:
     from .runner import AlgorithmChoice, RunConfig, run_suite
 
     names = args.algorithm or algorithm_names()
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise UsageError("--algorithm", twice[0], "each algorithm once (it is given twice)")
+    _check_run_numbers(args)
     params = parse_params(args.param or [], names)
     choices = [AlgorithmChoice(n, typed_params(n, params[n])) for n in names]
     config = RunConfig(seed=args.seed, compiled=not args.interpreted, residual_bound=args.residual_bound,
                        save_traces=not args.no_traces, resume=not args.fresh)
+    counter = _terminal_counter(args.suite) if sys.stderr.isatty() and not args.verbose else None
     frame = run_suite(args.suite, choices, plant=args.plant, plant_data=args.plant_data,
-                      own_model=args.own_model, out=args.out,
-                      config=config, progress=print if args.verbose else None)
+                      own_model=args.own_model, out=args.out, tests=args.test,
+                      config=config, progress=print if args.verbose else None, counter=counter)
     cols = [c for c in TERMINAL_COLUMNS if c in frame.columns]
     with pd.option_context("display.max_rows", None, "display.width", 200, "display.max_colwidth", 60):
         print(frame[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
@@ -100,15 +131,41 @@ def _cmd_run(args) -> int:
     print(f"wrote {folder / 'summary.csv'}, {folder / 'summary.md'} and {folder / 'spec.json'}")
     failed = int((frame["error"] != "").sum())
     if failed:
-        print(f"{failed} run(s) failed; see the error column")
+        print(f"{failed} of {len(frame)} run(s) failed; see the error column (exit status {EXIT_FAILED_ROWS})")
+        return EXIT_FAILED_ROWS
     return 0
 
 
+def _terminal_counter(label: str):
+    """A one-line progress display on a terminal: runs done of total, elapsed time and ETA."""
+    import time
+
+    start = time.perf_counter()
+
+    def show(done: int, total: int) -> None:
+        elapsed = time.perf_counter() - start
+        eta = f", ETA {elapsed / done * (total - done):.0f} s" if done else ""
+        end = "\n" if done == total else ""
+        print(f"\r{label}: {done}/{total} runs, {elapsed:.0f} s{eta}   ", end=end, file=sys.stderr, flush=True)
+
+    return show
+
+
+def _check_run_numbers(args) -> None:
+    """Refuse numbers that cannot mean anything before any work starts."""
+    if args.seed < 0:
+        raise UsageError("--seed", str(args.seed), "a non-negative integer")
+    if args.residual_bound is not None and not (math.isfinite(args.residual_bound) and args.residual_bound > 0):
+        raise UsageError("--residual-bound", str(args.residual_bound), "a positive finite bound on |y|")
+
+
 def _cmd_check(args) -> int:
+    from .scenarios import load_suite
     from .thresholds import check_suite
 
     bad = 0
-    for suite in args.suite:
+    for given in args.suite:
+        suite = load_suite(given).name if given.endswith(".toml") or os.sep in given else given
         skipped: list = []
         violations = check_suite(suite, args.results, args.thresholds, skipped)
         for line in violations:
@@ -116,7 +173,7 @@ def _cmd_check(args) -> int:
         note = f" ({len(skipped)} rule(s) for another plant model skipped)" if skipped else ""
         print(f"{suite}: {'ok' if not violations else f'{len(violations)} violation(s)'}{note}")
         bad += len(violations)
-    return 1 if bad else 0
+    return EXIT_VIOLATIONS if bad else 0
 
 
 def _cmd_inverse(args) -> int:
@@ -124,8 +181,14 @@ def _cmd_inverse(args) -> int:
     from .inverse import InverseDesign, design_nominal_inverse, format_report, inverse_report
     from .registry import load_plant
 
+    if args.order is not None and args.order < 1:
+        raise UsageError("--order", str(args.order), "a positive number of poles")
+    if args.m < 0:
+        raise UsageError("--m", str(args.m), "a non-negative delay in samples")
     plant = load_plant(args.plant, args.plant_data)
     g = plant.nominal
+    if g is None:
+        raise ConfigError(f"plant {plant.name}", "nominal model", "a nominal model to invert (the plant gives none)")
     print(f"plant {plant.name} (model: {plant.model_source}); M G ~ z^-{args.m}")
     designs = [design_nominal_inverse(g.b, g.a, plant.fs, m=args.m, order=args.order)]
     published = Path(args.published) if args.published else None
@@ -153,10 +216,17 @@ def _cmd_bias(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``error: ...``, exit status 2), like every other user error."""
+
+    def error(self, message: str):  # noqa: D102
+        self.exit(EXIT_USAGE, f"error: {message.splitlines()[0]} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m benchmark``."""
-    parser = argparse.ArgumentParser(prog="python -m benchmark", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="python -m benchmark", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("list", help="list algorithms, plants and suites")
     run = sub.add_parser("run", help="run a suite and write its result tables")
     run.add_argument("suite")
@@ -171,10 +241,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--residual-bound", type=float, metavar="Y", help="stop a run when |y| exceeds Y")
     run.add_argument("--interpreted", action="store_true", help="run the kernels without compiling")
     run.add_argument("--no-traces", action="store_true", help="do not store traces")
-    run.add_argument("--fresh", action="store_true", help="recompute rows already on disk")
+    run.add_argument("--test", action="append", metavar="ID",
+                     help="repeatable: run only these tests (other rows in the folder are kept)")
+    run.add_argument("--fresh", action="store_true",
+                     help="start the suite's results folder over (rows of every algorithm and test)")
     run.add_argument("-v", "--verbose", action="store_true", help="one line per finished run")
     check = sub.add_parser("check", help="check result tables against the regression thresholds")
-    check.add_argument("suite", nargs="+")
+    check.add_argument("suite", nargs="+", help="suite names or suite files (as for run)")
     check.add_argument("--results", default="results", metavar="DIR")
     check.add_argument("--thresholds", metavar="FILE")
     inv = sub.add_parser("inverse", help="design the nominal inverse and report it (against a published one)")
@@ -202,3 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted; rows already written are kept", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (``... | head -1``): stop quietly, as a Unix filter does
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0

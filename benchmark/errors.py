@@ -15,6 +15,7 @@ __all__ = [
     "UnknownNameError",
     "ModelError",
     "DivergenceError",
+    "UsageError",
 ]
 
 
@@ -57,3 +58,21 @@ class ModelError(BenchmarkError):
 
 class DivergenceError(BenchmarkError):
     """A closed-loop run produced non-finite values or left its residual bound."""
+
+
+class UsageError(BenchmarkError):
+    """A command-line option has a value that cannot mean anything.
+
+    Parameters
+    ----------
+    option : str
+        The option as typed (``--seed``).
+    value : str
+        The value given.
+    expected : str
+        What was expected, in words.
+    """
+
+    def __init__(self, option: str, value: str, expected: str):
+        self.option, self.value, self.expected = option, value, expected
+        super().__init__(f"{option} {value}: expected {expected}")

@@ -32,8 +32,18 @@ DESCRIPTIVE_COLUMNS = ("suite", "test_id", "test_kind", "tones_hz", "plant", "pl
                        "noise_source", "output_unit", "algorithm", "algorithm_label", "params", "seed")
 
 
+def _file_mode() -> int:
+    """Permissions of a new file under the process umask (``0o666 & ~umask``), as ``open`` gives."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename.
+
+    The file gets the permissions the umask gives (``mkstemp`` alone would leave 0600).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -42,6 +52,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, _file_mode())
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -115,7 +126,8 @@ def _column_order(columns: Iterable[str]) -> list[str]:
     """Descriptive columns, metrics in a fixed order, then timing and ``error``."""
     cols = list(dict.fromkeys(columns))
     head = [c for c in DESCRIPTIVE_COLUMNS if c in cols]
-    tail = [c for c in ("wall_s", "us_per_sample", "error") if c in cols]
+    tail = [c for c in ("health", "saturated_pct", "wall_s", "us_per_sample", "computed_at", "error")
+            if c in cols]
     middle = sorted((c for c in cols if c not in head and c not in tail), key=_metric_rank)
     return head + middle + tail
 
@@ -191,6 +203,13 @@ def markdown_summary(frame: pd.DataFrame, title: str) -> str:
         parts += ["## Chirp tests (as Table III)", "",
                   _table(["algorithm", "bands (Hz)", "max e up", "max e down", "E(e²) up", "E(e²) down",
                           "GA final hold (dB)"], lines), ""]
+    if "health" in frame:
+        unhealthy = ok[ok["health"].fillna("ok") != "ok"]
+        if len(unhealthy):
+            parts += ["## Runs not healthy (their numbers describe a loop in saturation, not the algorithm)", "",
+                      _table(["algorithm", "test", "health", "saturated samples (%)"],
+                             [[r["algorithm_label"], r["test_id"], r["health"], _fmt(r.get("saturated_pct"))]
+                              for _, r in unhealthy.iterrows()]), ""]
     failed = frame[frame["error"] != ""]
     if len(failed):
         parts += ["## Failed runs", "",

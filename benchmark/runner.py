@@ -12,9 +12,13 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import os
 import platform
+import re
+import shutil
 import time
 import traceback
+from datetime import datetime, timezone
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +30,7 @@ from . import __version__
 from .algorithms.base import parameter_label
 from .errors import BenchmarkError, ConfigError
 from .plant import Plant, derive_rng
-from .registry import DEFAULT_PLANT, algorithm_class, algorithm_names, load_plant, make_algorithm
+from .registry import DEFAULT_PLANT, algorithm_class, algorithm_names, load_plant, make_algorithm, plant_file
 from .published import write_published
 from .results import load_trace, save_trace, slug, write_json, write_summary
 from .scenarios import Suite, TestSpec, disturbance, load_suite
@@ -61,6 +65,9 @@ class RunConfig:
     residual_bound: float | None = None
     save_traces: bool = True
     resume: bool = True
+    saturation_tolerance: float = 0.001
+    """A run whose control sits at the input limit on more than this fraction of its samples is
+    flagged ``health = "saturated"`` (its numbers describe a loop in saturation, not the algorithm)."""
 
 
 def _digest(data: Any) -> str:
@@ -124,6 +131,8 @@ def resolve_plant(suite: Suite, plant: str | Plant | None = None, plant_data: st
     """The plant a suite runs on: the one it names, or ``plant`` when it matches (or the suite names none)."""
     named = getattr(suite, "plant", "") or ""
     given = plant.name if isinstance(plant, Plant) else plant
+    if isinstance(plant, str):
+        plant_file(plant)   # an unknown name is reported as such first
     if named and given and given != named:
         raise ConfigError(f"suite {suite.name}", "plant",
                           f"the suite is defined for plant '{named}', got plant '{given}'")
@@ -138,6 +147,16 @@ def effective_params(suite: Suite, choice: AlgorithmChoice) -> dict:
     params = {k: v for k, v in suite.algorithm_defaults.items() if k in known}
     params.update(choice.params)
     return params
+
+
+def _health(result, plant: Plant, config: RunConfig) -> dict:
+    """``health`` (ok / saturated / diverged) and ``saturated_pct`` of a finished run."""
+    n = result.y.size if result.diverged_at < 0 else max(result.diverged_at + 1, 1)
+    u = result.u[:n]
+    lim = plant.input_limit
+    frac = float(np.mean(np.abs(u[np.isfinite(u)]) >= lim * (1.0 - 1e-12))) if np.isfinite(lim) and n else 0.0
+    health = "diverged" if result.diverged_at >= 0 else "saturated" if frac > config.saturation_tolerance else "ok"
+    return {"health": health, "saturated_pct": 100.0 * frac}
 
 
 def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice, data: _TestData,
@@ -163,14 +182,17 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
         row["params"] = json.dumps(algorithm.params, sort_keys=True)   # as used (build may resolve some)
         row.update(score_test(test, plant.fs, data.y_ol, result.y, data.y_noise, suite.specification))
         row["us_per_sample"] = result.us_per_sample
+        row.update(_health(result, plant, config))
     except BenchmarkError as exc:
         result = getattr(exc, "result", result)
         row["error"] = str(exc)
+        row.update(_health(result, plant, config) if result is not None else {"health": "error"})
     except Exception as exc:  # an algorithm's own bug must not sink the sweep
         result = getattr(exc, "result", result)
         tb = traceback.extract_tb(exc.__traceback__)
         where = f" ({Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
         row["error"] = f"{type(exc).__name__}: {exc}{where}".replace("\n", " ")
+        row["health"] = "error"
     row["wall_s"] = time.perf_counter() - t0
     if trace_path is not None and result is not None:
         arrays = {"y": result.y, "u": result.u, "a": result.a, "fs": plant.fs,
@@ -183,11 +205,110 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
     return row
 
 
+_SUITE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+
+
+def results_folder(out: str | Path, suite: Suite) -> Path:
+    """``<out>/<suite name>``, refusing a name that could leave ``out`` (a suite name is an identifier)."""
+    name = suite.name
+    source = suite.tests[0].source_file if suite.tests and suite.tests[0].source_file else f"suite {name}"
+    if not _SUITE_NAME.fullmatch(name) or name.strip(".") == "":
+        raise ConfigError(source, "suite.name", f"an identifier (letters, digits, '_', '-', '.'), got {name!r}")
+    root = Path(out)
+    folder = root / name
+    if folder.resolve().parent != root.resolve():   # e.g. a symlink pointing elsewhere
+        raise ConfigError(source, "suite.name", f"a results folder inside {root}, got {folder.resolve()}")
+    return folder
+
+
+def _prepare_folder(folder: Path, out: str | Path) -> None:
+    """Create the results folder, with a one-line error when ``out`` cannot hold it."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".write-probe-{os.getpid()}.tmp"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(out, "(folder)", f"a writable results folder ({exc.strerror or exc}: "
+                                           f"{exc.filename or folder})") from None
+    for stale in folder.rglob(".*.tmp"):
+        stale.unlink(missing_ok=True)  # left by a writer killed before its rename
+
+
+def _previous_spec(folder: Path) -> dict | None:
+    try:
+        spec = json.loads((folder / "spec.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return spec if isinstance(spec, dict) else None
+
+
+def _check_same_suite(folder: Path, suite: Suite, previous: dict | None, fresh: bool) -> bool:
+    """Whether rows already in ``folder`` may be kept (False: start over).
+
+    A folder holding results of a suite of the same name from *another file* is never
+    replaced silently: that is a one-line error unless ``fresh``. Results of an earlier
+    definition from the same file are dropped (the definition changed), with a notice.
+    """
+    if previous is None or fresh:
+        return not fresh
+    source = suite.tests[0].source_file if suite.tests else ""
+    old_source = previous.get("suite_source", "")
+    if old_source and source and Path(old_source).resolve() != Path(source).resolve():
+        raise ConfigError(folder / "spec.json", "suite_source",
+                          f"results of suite '{suite.name}' from {source}; the folder holds results of "
+                          f"a suite of the same name from {old_source} (use --out elsewhere, or --fresh "
+                          "to replace them)")
+    return previous.get("suite_digest") == _digest(suite.to_data())
+
+
+def _load_rows(folder: Path, suite: Suite) -> dict[tuple[str, str], dict]:
+    """Rows already on disk (``runs/*/*.json``) of the suite's tests, by (algorithm label, test id)."""
+    test_ids = {t.test_id for t in suite.tests}
+    out = {}
+    for path in sorted((folder / "runs").glob("*/*.json")) if (folder / "runs").is_dir() else ():
+        try:
+            row = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(row, dict) and row.get("test_id") in test_ids and isinstance(row.get("algorithm_label"), str):
+            out[(row["algorithm_label"], row["test_id"])] = {k: (np.nan if v is None else v) for k, v in row.items()}
+    return out
+
+
+def _reusable(row_path: Path, trace_path: Path, key: str, config: RunConfig) -> dict | None:
+    """The row on disk when it was computed with the same specification key (and its trace is readable)."""
+    if not (config.resume and row_path.is_file()):
+        return None
+    try:
+        old = json.loads(row_path.read_text())
+        if not isinstance(old, dict) or old.get("spec_key") != key:
+            return None
+        if config.save_traces:
+            load_trace(trace_path)  # raises if the trace is missing or unreadable: recompute
+        return {k: (np.nan if v is None else v) for k, v in old.items()}
+    except Exception:  # noqa: BLE001 - any damaged leftover (truncated zip, bad JSON ...) is recomputed
+        return None
+
+
+def check_algorithm_defaults(suite: Suite) -> None:
+    """Refuse a suite default (``[algorithm_defaults]``) that no registered algorithm has."""
+    known = set()
+    for name in algorithm_names():
+        known |= set(algorithm_class(name).defaults)
+    for key in suite.algorithm_defaults:
+        if key not in known:
+            source = suite.tests[0].source_file if suite.tests else f"suite {suite.name}"
+            raise ConfigError(source, f"algorithm_defaults.{key}",
+                              "a parameter of a registered algorithm (see 'python -m benchmark list')")
+
+
 def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | None = None, *,
               plant: str | Plant | None = None, plant_data: str | None = None, own_model: bool = False,
               out: str | Path = "results", config: RunConfig = RunConfig(),
-              progress: Callable[[str], None] | None = print):
-    """Run every selected algorithm on every test of a suite and write the tables.
+              progress: Callable[[str], None] | None = print, tests: Sequence[str] | None = None,
+              counter: Callable[[int, int], None] | None = None):
+    """Run every selected algorithm on every (or every selected) test of a suite and write the tables.
 
     Parameters
     ----------
@@ -209,72 +330,100 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
     config : RunConfig
     progress : callable, optional
         Receives one line per finished run.
+    tests : sequence of str, optional
+        Ids of the tests to run (default: all). Rows of other tests and algorithms already
+        in the folder stay in the tables.
+    counter : callable, optional
+        Called as ``counter(done, total)`` before the first and after every run.
 
     Returns
     -------
     pandas.DataFrame
-        The summary table (also written to ``summary.csv`` and ``summary.md``).
+        The summary table (also written to ``summary.csv`` and ``summary.md``): the rows
+        just computed or reused, merged with the rows already in the folder for other
+        algorithms or tests (``computed_at`` says when each row was computed). With
+        ``config.resume = False`` (``--fresh``) the folder starts over.
     """
     suite = suite if isinstance(suite, Suite) else load_suite(suite)
     plant = resolve_plant(suite, plant, plant_data, own_model=own_model)
     suite.validate_for(plant.fs)
+    check_algorithm_defaults(suite)
+    selected = [suite.test(t) for t in dict.fromkeys(tests)] if tests else list(suite.tests)
     choices = [a if isinstance(a, AlgorithmChoice) else AlgorithmChoice(a)
                for a in (algorithms or algorithm_names())]
-    for choice in choices:  # unknown names and parameters fail before any work
-        make_algorithm(choice.name, **effective_params(suite, choice))
+    labels = [c.label for c in choices]
+    if len(set(labels)) != len(labels):
+        twice = next(lbl for lbl in labels if labels.count(lbl) > 1)
+        raise ConfigError("algorithms", twice, "each algorithm (with its parameters) once")
+    instances = {c.label: make_algorithm(c.name, **effective_params(suite, c)) for c in choices}  # fail early
     plant_key = _plant_fingerprint(plant)
-    folder = Path(out) / suite.name
-    for stale in folder.rglob(".*.tmp") if folder.is_dir() else ():
-        stale.unlink(missing_ok=True)  # left by a writer killed before its rename
+    folder = results_folder(out, suite)
+    previous = _previous_spec(folder)
+    keep = _check_same_suite(folder, suite, previous, fresh=not config.resume)
+    _prepare_folder(folder, out)
+    if not keep:
+        if previous is not None and config.resume and progress:
+            progress(f"{suite.name}: the suite's definition changed since the results in {folder}; starting over")
+        for sub in ("runs", "traces"):
+            shutil.rmtree(folder / sub, ignore_errors=True)
+    algorithms_spec = [{"name": c.name, "label": c.label, "overrides": c.params,
+                        "params": instances[c.label].params} for c in choices]
+    if keep and previous:
+        algorithms_spec = [a for a in previous.get("algorithms", []) if isinstance(a, dict)
+                           and a.get("label") not in labels] + algorithms_spec
     spec = {
-        "suite": suite.name, "suite_definition": suite.to_data(), "plant": plant.describe(),
-        "algorithms": [{"name": c.name, "label": c.label, "overrides": c.params,
-                        "params": make_algorithm(c.name, **effective_params(suite, c)).params} for c in choices],
+        "suite": suite.name, "suite_source": suite.tests[0].source_file if suite.tests else "",
+        "suite_digest": _digest(suite.to_data()), "suite_definition": suite.to_data(),
+        "plant": plant.describe(), "algorithms": algorithms_spec,
         "seed": config.seed, "compiled": config.compiled, "residual_bound": config.residual_bound,
+        "saturation_tolerance": config.saturation_tolerance,
         "arb_bench_version": __version__, "code_digest": code_digest(), "python": platform.python_version(),
         "numpy": np.__version__,
     }
     write_json(folder / "spec.json", spec)
-    rows = []
-    for test in suite.tests:
+    table = _load_rows(folder, suite) if keep else {}
+    total, done = len(selected) * len(choices), 0
+    if counter:
+        counter(0, total)
+    for test in selected:
         data = None
         for choice in choices:
             key = _digest({"suite": suite.to_data(), "plant": plant_key, "test": test.test_id,
                            "algorithm": choice.label, "seed": config.seed,
                            "residual_bound": config.residual_bound, "version": __version__,
-                           "code": code_digest(), "compiled": config.compiled})
+                           "code": code_digest(), "compiled": config.compiled,
+                           "saturation_tolerance": config.saturation_tolerance})
             row_path = folder / "runs" / slug(choice.label) / f"{slug(test.test_id)}.json"
             trace_path = folder / "traces" / slug(choice.label) / f"{slug(test.test_id)}.npz"
-            if config.resume and row_path.is_file():
-                try:
-                    old = json.loads(row_path.read_text())
-                    if old.get("spec_key") == key and (not config.save_traces or trace_path.is_file()):
-                        if config.save_traces:
-                            load_trace(trace_path)  # raises if the trace is unreadable: recompute
-                        rows.append({k: (np.nan if v is None else v) for k, v in old.items()})
-                        continue
-                except (ValueError, OSError, KeyError):
-                    pass  # unreadable leftovers are recomputed
-            if data is None:
-                try:
-                    data = _prepare(plant, test, config.seed)
-                except BenchmarkError as exc:  # e.g. a noise record shorter than the test
-                    data = exc
-            if isinstance(data, BenchmarkError):
-                row = _describe_row(suite, test, plant, choice, config.seed)
-                row.update(error=f"test not prepared: {data}", wall_s=0.0)
-            else:
-                row = run_test(suite, test, plant, choice, data, config,
-                               trace_path if config.save_traces else None)
-            row["spec_key"] = key
-            write_json(row_path, row)
-            rows.append(row)
-            if progress:
-                status = f"ERROR {row['error']}" if row["error"] else (
-                    f"GA {row.get('ga_db', float('nan')):6.2f} dB  DA {row.get('da_min_db', float('nan')):6.2f} dB"
-                    f"  MA {row.get('ma_db', float('nan')):5.2f} dB")
-                progress(f"{suite.name:8s} {choice.label:24s} {test.test_id:26s} {status}")
-    frame = write_summary(folder, [{k: v for k, v in r.items() if k != "spec_key"} for r in rows],
+            row = _reusable(row_path, trace_path, key, config)
+            if row is None:
+                if data is None:
+                    try:
+                        data = _prepare(plant, test, config.seed)
+                    except BenchmarkError as exc:  # e.g. a noise record shorter than the test
+                        data = exc
+                if isinstance(data, BenchmarkError):
+                    row = _describe_row(suite, test, plant, choice, config.seed)
+                    row.update(error=f"test not prepared: {data}", wall_s=0.0, health="error")
+                else:
+                    row = run_test(suite, test, plant, choice, data, config,
+                                   trace_path if config.save_traces else None)
+                row["spec_key"] = key
+                row["computed_at"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+                write_json(row_path, row)
+                if progress:
+                    status = f"ERROR {row['error']}" if row["error"] else (
+                        f"GA {row.get('ga_db', float('nan')):6.2f} dB  DA {row.get('da_min_db', float('nan')):6.2f} dB"
+                        f"  MA {row.get('ma_db', float('nan')):5.2f} dB  {row.get('health', '')}")
+                    progress(f"{suite.name:8s} {choice.label:24s} {test.test_id:26s} {status}")
+            table[(choice.label, test.test_id)] = row
+            done += 1
+            if counter:
+                counter(done, total)
+    order = {t.test_id: i for i, t in enumerate(suite.tests)}
+    rank = {lbl: i for i, lbl in enumerate(labels)}
+    keys = sorted(table, key=lambda k: (order[k[1]], rank.get(k[0], len(rank)), k[0]))
+    frame = write_summary(folder, [{k: v for k, v in table[key].items() if k != "spec_key"} for key in keys],
                           f"{suite.name}: {suite.description}")
     if suite.name in PUBLISHED_SUITES:
         write_published(folder, frame, suite.name)

@@ -17,7 +17,10 @@ of the rows matching its selectors::
     note = "why"              # optional
 
 A rule that matches no row, a matching row with an ``error``, or a non-finite value
-is a violation too, so a silently missing result cannot pass.
+is a violation too, so a silently missing result cannot pass. A rule that cannot mean
+anything is refused as a malformed file (one line naming the rule's field): an unknown
+suite, ``min`` above ``max``, and, when the table is checked, a metric that is not a
+column of the table or a test id in ``tests`` / ``exclude`` that the table does not have.
 """
 from __future__ import annotations
 
@@ -30,7 +33,29 @@ import pandas as pd
 from .config import data_dir, read_toml
 from .errors import ConfigError
 
-__all__ = ["Rule", "load_rules", "applicable_rules", "check_frame", "check_suite"]
+__all__ = ["Rule", "load_rules", "applicable_rules", "check_frame", "check_suite", "read_summary",
+           "SUMMARY_REQUIRED_COLUMNS"]
+
+SUMMARY_REQUIRED_COLUMNS = ("suite", "test_id", "test_kind", "algorithm_label", "plant_model", "error")
+"""Columns every summary table written by ``run`` has (checked before a table is used)."""
+
+
+def read_summary(path: str | Path) -> pd.DataFrame:
+    """Read a ``summary.csv`` written by ``run``, with a one-line error for anything else."""
+    path = Path(path)
+    try:
+        frame = pd.read_csv(path, keep_default_na=True)
+    except pd.errors.EmptyDataError:
+        raise ConfigError(path, "(file)", "a summary table written by 'run', found an empty file") from None
+    except (UnicodeDecodeError, pd.errors.ParserError, ValueError, OSError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(path, "(file)", f"a summary table written by 'run' ({type(exc).__name__}: {first})") from None
+    missing = [c for c in SUMMARY_REQUIRED_COLUMNS if c not in frame.columns]
+    if missing:
+        raise ConfigError(path, missing[0], f"a summary table written by 'run' (columns {', '.join(missing)} "
+                                            "missing)")
+    frame["error"] = frame["error"].fillna("").astype(str)
+    return frame
 
 
 @dataclass(frozen=True)
@@ -47,6 +72,8 @@ class Rule:
     exclude: tuple[str, ...] = ()
     model: str | None = None
     note: str = ""
+    source: str = ""
+    """File and field of the rule (``thresholds.toml: rule[3]``), for error messages."""
 
     def applies_to_model(self, plant_model: str) -> bool:
         """Whether a result of ``plant_model`` (``official:<dir>`` or ``own``) is bound by the rule."""
@@ -62,11 +89,22 @@ class Rule:
         return f"{self.suite}/{self.algorithm}{where}: {lo} <= {self.metric} <= {hi}"
 
 
-def load_rules(path: str | Path | None = None) -> list[Rule]:
-    """Parse the thresholds file (default ``scenarios/thresholds.toml``)."""
+def load_rules(path: str | Path | None = None, suites: set[str] | None = None) -> list[Rule]:
+    """Parse the thresholds file (default ``scenarios/thresholds.toml``).
+
+    Parameters
+    ----------
+    path : path, optional
+        Thresholds file.
+    suites : set of str, optional
+        Suite names a rule may name (default: the suites of the scenarios folder).
+    """
+    from .scenarios import suite_names
+
     path = Path(path) if path else data_dir("scenarios") / "thresholds.toml"
     root = read_toml(path)
     root.check_keys({"rule"})
+    known = set(suite_names()) if suites is None else set(suites)
     rules = []
     for t in root.tables("rule"):
         t.check_keys({"suite", "algorithm", "kind", "tests", "exclude", "model", "metric", "min", "max", "note"})
@@ -76,15 +114,33 @@ def load_rules(path: str | Path | None = None) -> list[Rule]:
         lo, hi = t.get("min", float, None), t.get("max", float, None)
         if lo is None and hi is None:
             raise t.error("min", "at least one of min and max")
+        if lo is not None and hi is not None and lo > hi:
+            raise t.error("min", f"min <= max, got min = {lo:g} > max = {hi:g}")
+        suite = t.get("suite", str)
+        if suite not in known:
+            raise t.error("suite", f"a known suite ({', '.join(sorted(known)) or 'none'}), got '{suite}'")
         def names(key):
             vals = t.get(key, list, [])
             if not all(isinstance(v, str) for v in vals):
                 raise t.error(key, "expected an array of test ids")
             return tuple(vals)
-        rules.append(Rule(t.get("suite", str), t.get("algorithm", str), t.get("metric", str), lo, hi,
+        rules.append(Rule(suite, t.get("algorithm", str), t.get("metric", str), lo, hi,
                           t.get("kind", str, None), names("tests"), names("exclude"), model,
-                          t.get("note", str, "")))
+                          t.get("note", str, ""), f"{t.source}: {t.path}"))
     return rules
+
+
+def _check_rule_names(rule: Rule, frame: pd.DataFrame) -> None:
+    """Refuse a rule naming a column or test the suite's table does not have (one-line ConfigError)."""
+    where = rule.source or f"rule {rule.describe()}"
+    if rule.metric not in frame.columns:
+        raise ConfigError(where, "metric", f"a column of the summary table, got '{rule.metric}'")
+    test_ids = set(frame["test_id"]) if "test_id" in frame else set()
+    for key in ("tests", "exclude"):
+        unknown = [t for t in getattr(rule, key) if t not in test_ids]
+        if unknown:
+            raise ConfigError(where, key, f"test ids of the suite ({', '.join(sorted(test_ids))}), "
+                                          f"got '{unknown[0]}'")
 
 
 def applicable_rules(frame: pd.DataFrame, rules: list[Rule], suite: str) -> tuple[list[Rule], list[Rule]]:
@@ -103,6 +159,7 @@ def check_frame(frame: pd.DataFrame, rules: list[Rule], suite: str) -> list[str]
     """
     out = []
     for rule in applicable_rules(frame, rules, suite)[0]:
+        _check_rule_names(rule, frame)
         rows = frame[frame["algorithm_label"] == rule.algorithm]
         if rule.model:
             rows = rows[rows["plant_model"].map(rule.applies_to_model).astype(bool)]
@@ -141,8 +198,7 @@ def check_suite(suite: str, results: str | Path = "results", thresholds: str | P
     path = Path(results) / suite / "summary.csv"
     if not path.is_file():
         raise ConfigError(path, "(file)", f"a summary table; run 'python -m benchmark run {suite}' first")
-    frame = pd.read_csv(path, keep_default_na=True)
-    frame["error"] = frame["error"].fillna("")
+    frame = read_summary(path)
     rules = load_rules(thresholds)
     if not any(r.suite == suite for r in rules):
         return [f"no threshold rule for suite {suite}"]

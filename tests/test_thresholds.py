@@ -26,8 +26,21 @@ def test_missing_failed_and_nonfinite_rows_are_violations():
     assert out == ["level1/alg: 0 <= ga_db <= inf: step-95 failed: DivergenceError: boom"]
     out = check_frame(frame(ga=(float("nan"), 30.0)), [Rule("level1", "alg", "ga_db", min=0.0)], "level1")
     assert "step-50 has no finite ga_db" in out[0]
-    out = check_frame(frame(), [Rule("level1", "alg", "no_such_metric", min=0.0)], "level1")
-    assert len(out) == 2 and "no finite no_such_metric" in out[0]
+    frame_nan_col = frame().assign(da_min_db=float("nan"))
+    out = check_frame(frame_nan_col, [Rule("level1", "alg", "da_min_db", min=0.0)], "level1")
+    assert len(out) == 2 and "no finite da_min_db" in out[0]
+
+
+def test_rule_naming_nothing_is_refused():
+    """A typo in a rule is a malformed file, never a silent 'ok' or a flood of missing values."""
+    with pytest.raises(ConfigError, match=r"t.toml: rule\[2\]: field 'metric': a column of the summary "
+                                          r"table, got 'ga_dbb'"):
+        check_frame(frame(), [Rule("level1", "alg", "ga_dbb", min=0.0, source="t.toml: rule[2]")], "level1")
+    with pytest.raises(ConfigError, match=r"field 'exclude': test ids of the suite \(step-50, step-95\), "
+                                          r"got 'step_95'"):
+        check_frame(frame(), [Rule("level1", "alg", "ga_db", min=0.0, exclude=("step_95",))], "level1")
+    with pytest.raises(ConfigError, match=r"field 'tests': .* got 'step-51'"):
+        check_frame(frame(), [Rule("level1", "alg", "ga_db", min=0.0, tests=("step-51",))], "level1")
 
 
 def test_model_scoping():
@@ -45,6 +58,33 @@ def test_repository_rules_parse():
     rules = load_rules()
     assert {r.suite for r in rules} == {"level1", "level2", "level3"}
     assert any(r.algorithm == "baseline" and r.metric == "ga_db" for r in rules)
+
+
+def test_bad_rule_suite_and_bounds(tmp_path):
+    path = tmp_path / "t.toml"
+    path.write_text('[[rule]]\nsuite = "levle1"\nalgorithm = "a"\nmetric = "ga_db"\nmin = 1\n')
+    with pytest.raises(ConfigError, match=r"field 'rule\[0\].suite': a known suite \(level1, level2, "
+                                          r"level3\), got 'levle1'"):
+        load_rules(path, suites={"level1", "level2", "level3"})
+    path.write_text('[[rule]]\nsuite = "level1"\nalgorithm = "a"\nmetric = "ga_db"\nmin = 50\nmax = 10\n')
+    with pytest.raises(ConfigError, match=r"field 'rule\[0\].min': min <= max, got min = 50 > max = 10"):
+        load_rules(path)
+
+
+@pytest.mark.parametrize("content, expected", [
+    (b"", "found an empty file"),
+    (b"\x00\xff\xfe\x01garbage\x00" * 50, "a summary table written by 'run'"),
+    (b"a,b\n1,2\n", "field 'suite': a summary table written by 'run' (columns suite, test_id"),
+    (b'"unterminated\n1,2,3\n4,5\n', "a summary table written by 'run'"),
+])
+def test_bad_summary_table_is_one_line(tmp_path, content, expected):
+    from benchmark.thresholds import check_suite
+
+    (tmp_path / "level1").mkdir()
+    (tmp_path / "level1" / "summary.csv").write_bytes(content)
+    with pytest.raises(ConfigError) as info:
+        check_suite("level1", tmp_path)
+    assert expected in str(info.value) and "\n" not in str(info.value)
 
 
 def test_bad_rules_file(tmp_path):
