@@ -54,8 +54,14 @@ def read_toml(path: Path) -> "Table":
             data = tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(path, "(file)", "file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(path, "(file)", "a TOML file, found a folder") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(path, "(file)", f"a UTF-8 text file (byte {exc.start} is not UTF-8: binary?)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "(syntax)", f"valid TOML ({exc})") from None
+    except OSError as exc:
+        raise ConfigError(path, "(file)", f"a readable file ({exc.strerror or exc})") from None
     return Table(data, str(path), "")
 
 
@@ -167,6 +173,10 @@ def load_mat_vector(path: Path, variable: str, *, length: int | None = None) -> 
     arr = np.asarray(data[variable])
     if not np.issubdtype(arr.dtype, np.number) or arr.size == 0:
         raise ConfigError(path, variable, "a non-empty numeric array")
+    if np.iscomplexobj(arr):
+        raise ConfigError(path, variable, "real values (found complex numbers)")
+    if sum(d > 1 for d in arr.shape) > 1:
+        raise ConfigError(path, variable, f"a vector (1 x n or n x 1), found a {' x '.join(map(str, arr.shape))} array")
     arr = arr.astype(float).ravel()
     if not np.all(np.isfinite(arr)):
         raise ConfigError(path, variable, "finite values (found NaN or Inf)")
