@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "save_trace", "load_trace",
+__all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "from_plain", "save_trace", "load_trace",
            "slug", "summary_frame", "write_summary", "markdown_summary", "DESCRIPTIVE_COLUMNS"]
 
 DESCRIPTIVE_COLUMNS = ("suite", "test_id", "test_kind", "tones_hz", "plant", "plant_model",
@@ -70,6 +70,8 @@ def atomic_write_text(path: Path, text: str) -> None:
 def _plain(value):
     if isinstance(value, (np.floating, float)):
         v = float(value)
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"   # JSON has no infinity; read back by from_plain
         return None if math.isnan(v) else v
     if isinstance(value, np.integer):
         return int(value)
@@ -79,6 +81,15 @@ def _plain(value):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
+    return value
+
+
+def from_plain(value):
+    """A value of a JSON row as written by :func:`write_json` (null -> NaN, "inf" -> inf)."""
+    if value is None:
+        return math.nan
+    if isinstance(value, str) and value in ("inf", "-inf"):
+        return float(value)
     return value
 
 
@@ -149,6 +160,13 @@ def _fmt(value, scale: float = 1.0, digits: int = 2) -> str:
     return f"{value * scale:.{digits}f}"
 
 
+def _sci(value) -> str:
+    """Three significant digits (amplitudes whose scale depends on the plant's unit)."""
+    if value is None or (isinstance(value, float) and math.isnan(value)) or isinstance(value, str):
+        return "-" if not isinstance(value, str) else value
+    return f"{value:.3g}"
+
+
 def _table(header: list[str], lines: list[list[str]]) -> str:
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     out += ["| " + " | ".join(line) + " |" for line in lines]
@@ -203,6 +221,25 @@ def markdown_summary(frame: pd.DataFrame, title: str) -> str:
         parts += ["## Chirp tests (as Table III)", "",
                   _table(["algorithm", "bands (Hz)", "max e up", "max e down", "E(e²) up", "E(e²) down",
                           "GA final hold (dB)"], lines), ""]
+    others = ok[~ok["test_kind"].isin(["simple_step", "step_change", "chirp"])]
+    if len(others):
+        harmonic = "harm_att_min_db" in others.columns and others["harm_att_min_db"].notna().any()
+        unit = others.iloc[0].get("output_unit", "") if hasattr(others.iloc[0], "get") else ""
+        header = ["algorithm", "test", "kind", "GA (dB)", "DA min (dB)", "max. amp. (dB)", "@ (Hz)",
+                  f"3σ open ({unit})", f"3σ closed ({unit})", "3σ reduction (%)"]
+        if harmonic:
+            header += ["harm. att. min (dB)", "harm. att. mean (dB)", f"RRO 3σ closed ({unit})",
+                       f"NRRO 3σ closed ({unit})"]
+        lines = []
+        for _, r in others.iterrows():
+            line = [r["algorithm_label"], r["test_id"], r["test_kind"], _fmt(r.get("ga_db")), _fmt(r.get("da_min_db")),
+                    _fmt(r.get("ma_db")), _fmt(r.get("ma_hz")), _sci(r.get("sigma3_ol")), _sci(r.get("sigma3_cl")),
+                    _fmt(r.get("sigma3_reduction_pct"), digits=1)]
+            if harmonic:
+                line += [_fmt(r.get("harm_att_min_db")), _fmt(r.get("harm_att_mean_db")), _sci(r.get("rro3s_cl")),
+                         _sci(r.get("nrro3s_cl"))]
+            lines.append(line)
+        parts += ["## Other tests (tones, harmonic sets, broadband components)", "", _table(header, lines), ""]
     if "health" in frame:
         unhealthy = ok[ok["health"].fillna("ok") != "ok"]
         if len(unhealthy):

@@ -32,7 +32,7 @@ from .errors import BenchmarkError, ConfigError
 from .plant import Plant, derive_rng
 from .registry import DEFAULT_PLANT, algorithm_class, algorithm_names, load_plant, make_algorithm, plant_file
 from .published import write_published
-from .results import load_trace, save_trace, slug, write_json, write_summary
+from .results import from_plain, load_trace, save_trace, slug, write_json, write_summary
 from .scenarios import Suite, TestSpec, disturbance, load_suite
 from .scoring import score_test
 from .simulate import LoopInputs, loop_inputs, open_loop, simulate
@@ -109,7 +109,7 @@ class _TestData:
 
 
 def _prepare(plant: Plant, test: TestSpec, seed: int) -> _TestData:
-    p, _ = disturbance(test, plant.fs)
+    p, _ = disturbance(test, plant.fs, seed=seed)
     noise = plant.noise.sample(p.size, seed, test.test_id)
     inputs = loop_inputs(plant, p, noise)
     noise_only = loop_inputs(plant, np.zeros(p.size), noise)
@@ -180,7 +180,8 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
             except Exception:  # diagnostics of a broken run are best effort
                 info = {}
         row["params"] = json.dumps(algorithm.params, sort_keys=True)   # as used (build may resolve some)
-        row.update(score_test(test, plant.fs, data.y_ol, result.y, data.y_noise, suite.specification))
+        row.update(score_test(test, plant.fs, data.y_ol, result.y, data.y_noise, suite.specification,
+                              suite.metrics))
         row["us_per_sample"] = result.us_per_sample
         row.update(_health(result, plant, config))
     except BenchmarkError as exc:
@@ -272,7 +273,7 @@ def _load_rows(folder: Path, suite: Suite) -> dict[tuple[str, str], dict]:
         except (OSError, ValueError):
             continue
         if isinstance(row, dict) and row.get("test_id") in test_ids and isinstance(row.get("algorithm_label"), str):
-            out[(row["algorithm_label"], row["test_id"])] = {k: (np.nan if v is None else v) for k, v in row.items()}
+            out[(row["algorithm_label"], row["test_id"])] = {k: from_plain(v) for k, v in row.items()}
     return out
 
 
@@ -286,7 +287,7 @@ def _reusable(row_path: Path, trace_path: Path, key: str, config: RunConfig) -> 
             return None
         if config.save_traces:
             load_trace(trace_path)  # raises if the trace is missing or unreadable: recompute
-        return {k: (np.nan if v is None else v) for k, v in old.items()}
+        return {k: from_plain(v) for k, v in old.items()}
     except Exception:  # noqa: BLE001 - any damaged leftover (truncated zip, bad JSON ...) is recomputed
         return None
 

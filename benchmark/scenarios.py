@@ -1,34 +1,295 @@
 """Disturbance scenarios: suites of tests defined declaratively in ``scenarios/*.toml``.
 
-A suite holds three kinds of test, as in the benchmark protocol:
+A suite file names its plant, declares the metric settings its tests are scored with
+and holds tests of four forms. Times are in s, frequencies in Hz, amplitudes in the
+units of the plant's disturbance entry; the sampling rate ``fs`` (Hz) comes from the
+plant, and sample ``k`` is at ``t = k / fs``.
 
-``simple_step``
+``[suite]``
+    ``name``, ``description``, ``plant`` (the plant the suite is written for, e.g.
+    ``"gipsa-active-suspension"``; optional), ``amplitude`` (default amplitude of
+    every tone; required by the three protocol forms below), ``duration`` (record
+    length of every test).
+``[metrics]``
+    Windows and spectral settings of the metrics (:class:`MetricSettings`; every key
+    optional, the defaults are the GIPSA values, ``nfft`` / ``da_half_band_hz`` are
+    chosen by :func:`benchmark.metrics.spectral_defaults` when omitted).
+``[simple_step]``
     tones of constant frequency switched on at ``t_on`` and off at ``t_off``;
-``step_change``
+``[step_changes]``
     segments of ``segment`` s following an order such as seq1 -> seq2 -> seq1 -> seq3 -> seq1;
-``chirp``
+``[chirp]``
     hold the low frequency, sweep linearly to the high one, hold, sweep back, hold.
+    The three protocol forms accept optional per-tone ``amplitudes`` and ``phases_deg``
+    (initial phase at ``t_on`` in degrees; default the suite amplitude and 0).
+``[[tests]]``
+    the general form: ``id``, ``kind`` (free text, not one of the protocol kinds),
+    ``t_on`` / ``t_off`` (the scoring windows) and ``[[tests.components]]``, each a
+    ``tone`` (constant or linearly swept), a ``harmonics`` set of one fundamental or
+    ``broadband`` filtered white noise, with its own amplitude, phase and on/off times
+    (see :class:`Tone`, :class:`Harmonics`, :class:`Broadband`).
 
-Every test expands to a list of :class:`Segment` objects over which each tone's
+A protocol test expands to a list of :class:`Segment` objects over which each tone's
 frequency is linear in time; the disturbance phase is the exact integral of that
-frequency, so it is continuous at every frequency change. Times are in s and
-frequencies in Hz; the sampling rate comes from the plant.
+frequency, so it is continuous at every frequency change. A component is on over the
+samples with ``t_on <= k/fs < t_off``; its phase is measured from its ``t_on``.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+import math
+import os
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from typing import Union
 
 import numpy as np
 
 from .config import Table, data_dir, read_toml
-from .errors import ConfigError, UnknownNameError
+from .errors import ConfigError, ModelError, UnknownNameError
 
-__all__ = ["Segment", "TestSpec", "Suite", "load_suite", "suite_names", "disturbance"]
+__all__ = ["Segment", "TestSpec", "Suite", "MetricSettings", "Tone", "Harmonics", "Broadband",
+           "load_suite", "suite_names", "disturbance", "KINDS", "COMPONENT_TYPES"]
 
 KINDS = ("simple_step", "step_change", "chirp")
+"""Kinds of the three protocol forms (a general ``[[tests]]`` test has another kind)."""
+COMPONENT_TYPES = ("tone", "harmonics", "broadband")
+"""Types of the components of a general test."""
+
+_EPS = 1e-12   # s: tolerance of time comparisons (as the sample mask uses)
 
 
+# --------------------------------------------------------------------------- metric settings
+@dataclass(frozen=True)
+class MetricSettings:
+    """Windows and spectral settings the tests of a suite are scored with (``[metrics]``).
+
+    Every time is in s relative to the test's ``t_on`` / ``t_off``; the defaults are
+    the GIPSA active-suspension values (protocol sections 3 and 4).
+
+    Parameters
+    ----------
+    ga_window_s : float
+        GA over the last ``ga_window_s`` before ``t_off``: ``[t_off - 3, t_off)``.
+    psd_window_before_off_s : (float, float)
+        ``(a, b)``: the PSD window of DA and MA is ``[t_off - a, t_off - b)`` (``(4, 1)``:
+        16-19 s for a disturbance removed at 20 s).
+    transient_window_after_on_s : (float, float)
+        ``(a, b)``: the transient window of the transient ratio, ``[t_on + a, t_on + b)``.
+    residual_window_s : float
+        The residual window ``[t_off - 3, t_off)`` of the transient ratio, of
+        ``e2_residual`` and of the transient duration's sigma.
+    transient_energy_window_s : float
+        ``e2_transient`` over ``[t_on, t_on + 3)`` (Chen's "3-second transient").
+    ma_f_min_hz : float
+        MA over the PSD bins at or above 14 Hz.
+    nfft : int or None
+        PSD segment length; None: :func:`benchmark.metrics.spectral_defaults`.
+    da_half_band_hz : float or None
+        DA open-loop peak search ``|f - tone| < 2 Hz``; None: ``spectral_defaults``.
+    step_energy_window_s, step_max_window_s : float
+        Step-change tests: ``e2_step<j>`` over the 3 s after each step, ``max_abs_step<j>``
+        over the first 1 s (both cut at ``t_off``).
+    harmonic_window_s : float or None
+        Harmonic metrics over ``[t_off - w, t_off)``; None: ``ga_window_s``.
+    """
+
+    ga_window_s: float = 3.0
+    psd_window_before_off_s: tuple[float, float] = (4.0, 1.0)
+    transient_window_after_on_s: tuple[float, float] = (2.0, 5.0)
+    residual_window_s: float = 3.0
+    transient_energy_window_s: float = 3.0
+    ma_f_min_hz: float = 14.0
+    nfft: int | None = None
+    da_half_band_hz: float | None = None
+    step_energy_window_s: float = 3.0
+    step_max_window_s: float = 1.0
+    harmonic_window_s: float | None = None
+
+    @classmethod
+    def from_table(cls, table: Table) -> "MetricSettings":
+        """Read and validate a ``[metrics]`` table (missing keys take the defaults)."""
+        table.check_keys({f.name for f in fields(cls)})
+        d = cls()
+        kw: dict = {}
+        for key in ("ga_window_s", "residual_window_s", "transient_energy_window_s",
+                    "step_energy_window_s", "step_max_window_s"):
+            kw[key] = table.get(key, float, getattr(d, key), positive=True)
+        kw["ma_f_min_hz"] = table.get("ma_f_min_hz", float, d.ma_f_min_hz, nonnegative=True)
+        if table.has("psd_window_before_off_s"):
+            a, b = table.numbers("psd_window_before_off_s", length=2)
+            if not a > b >= 0.0:
+                raise table.error("psd_window_before_off_s",
+                                  f"expected [a, b] with a > b >= 0 (the window [t_off - a, t_off - b)), "
+                                  f"got [{a:g}, {b:g}]")
+            kw["psd_window_before_off_s"] = (a, b)
+        if table.has("transient_window_after_on_s"):
+            a, b = table.numbers("transient_window_after_on_s", length=2)
+            if not 0.0 <= a < b:
+                raise table.error("transient_window_after_on_s",
+                                  f"expected [a, b] with 0 <= a < b (the window [t_on + a, t_on + b)), "
+                                  f"got [{a:g}, {b:g}]")
+            kw["transient_window_after_on_s"] = (a, b)
+        if table.has("nfft"):
+            nfft = table.get("nfft", int)
+            if nfft < 2 or nfft % 2:
+                raise table.error("nfft", f"expected an even integer >= 2, got {nfft}")
+            kw["nfft"] = nfft
+        kw["da_half_band_hz"] = table.get("da_half_band_hz", float, None, positive=True)
+        kw["harmonic_window_s"] = table.get("harmonic_window_s", float, None, positive=True)
+        return cls(**kw)
+
+    def to_data(self) -> dict:
+        """The settings as a ``[metrics]`` table (keys left to the defaults omitted when None)."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items() if v is not None}
+
+    # windows of a test
+    def psd_window(self, t_off: float) -> tuple[float, float]:
+        """PSD window ``[t_off - a, t_off - b)`` of DA and MA, in s."""
+        a, b = self.psd_window_before_off_s
+        return (t_off - a, t_off - b)
+
+    @property
+    def psd_window_length_s(self) -> float:
+        """Length of the PSD window in s."""
+        a, b = self.psd_window_before_off_s
+        return a - b
+
+    def transient_window(self, t_on: float) -> tuple[float, float]:
+        """Transient-ratio window ``[t_on + a, t_on + b)`` in s."""
+        a, b = self.transient_window_after_on_s
+        return (t_on + a, t_on + b)
+
+    @property
+    def harmonic_window_length_s(self) -> float:
+        """Length of the harmonic-metric window (``harmonic_window_s``, else ``ga_window_s``)."""
+        return self.ga_window_s if self.harmonic_window_s is None else self.harmonic_window_s
+
+    def harmonic_window(self, t_off: float) -> tuple[float, float]:
+        """Harmonic-metric window ``[t_off - w, t_off)`` in s."""
+        return (t_off - self.harmonic_window_length_s, t_off)
+
+    @property
+    def min_on_s(self) -> float:
+        """Shortest disturbance every test needs: GA, residual and transient-energy windows."""
+        return max(self.ga_window_s, self.residual_window_s, self.transient_energy_window_s)
+
+    def spectral(self, fs: float, tones_hz=()) -> tuple[int, float]:
+        """``(nfft, da_half_band_hz)`` at rate ``fs``: the declared values, else
+        :func:`benchmark.metrics.spectral_defaults` over the PSD window and ``tones_hz``."""
+        nfft, half = self.nfft, self.da_half_band_hz
+        if nfft is None or half is None:
+            from .metrics import spectral_defaults
+            d = spectral_defaults(fs, self.psd_window_length_s, tuple(tones_hz))
+            nfft = d.nfft if nfft is None else nfft
+            half = d.da_half_band_hz if half is None else half
+        return int(nfft), float(half)
+
+
+# --------------------------------------------------------------------------- components
+@dataclass(frozen=True)
+class Tone:
+    """A sinusoid ``amplitude * sin(phi(t))`` on over ``[t_on, t_off)``.
+
+    The frequency moves linearly from ``f_start_hz`` at ``t_on`` to ``f_end_hz`` at
+    ``t_off`` (equal for a constant tone); ``phi`` is ``phase_deg`` (converted to rad)
+    plus the exact integral of ``2 pi f`` from ``t_on``.
+    """
+
+    index: int
+    t_on: float
+    t_off: float
+    f_start_hz: float
+    f_end_hz: float
+    amplitude: float
+    phase_deg: float = 0.0
+    type: str = "tone"
+
+    def frequency_at(self, t: float) -> float:
+        """Instantaneous frequency in Hz at time ``t`` (s) within ``[t_on, t_off]``."""
+        slope = (self.f_end_hz - self.f_start_hz) / (self.t_off - self.t_on)
+        return self.f_start_hz + slope * (t - self.t_on)
+
+    @property
+    def label(self) -> str:
+        a, b = self.f_start_hz, self.f_end_hz
+        return f"{a:g}" if a == b else f"{a:g}->{b:g}"
+
+
+@dataclass(frozen=True)
+class Harmonics:
+    """Harmonics ``h * fundamental_hz`` of one fundamental, on over ``[t_on, t_off)``.
+
+    ``sum_h amplitudes[h] * sin(2 pi h f0 (t - t_on) + phase_h)``. The phases are
+    ``phases_deg`` or, when ``seeded``, drawn uniformly in [0, 360) degrees from the
+    run's seed (:func:`benchmark.plant.derive_rng` with labels ``"disturbance"``, the
+    test id and the component index).
+    """
+
+    index: int
+    t_on: float
+    t_off: float
+    fundamental_hz: float
+    harmonics: tuple[int, ...]
+    amplitudes: tuple[float, ...]
+    phases_deg: tuple[float, ...] = ()
+    seeded: bool = False
+    type: str = "harmonics"
+
+    @property
+    def frequencies_hz(self) -> tuple[float, ...]:
+        """Frequency of each harmonic in Hz."""
+        return tuple(h * self.fundamental_hz for h in self.harmonics)
+
+    def phases_rad(self, seed: int, test_id: str) -> np.ndarray:
+        """Phase of each harmonic in rad (seeded ones drawn for ``seed``)."""
+        if self.seeded:
+            from .plant import derive_rng
+            rng = derive_rng(seed, "disturbance", test_id, str(self.index))
+            return np.deg2rad(rng.uniform(0.0, 360.0, len(self.harmonics)))
+        if self.phases_deg:
+            return np.deg2rad(np.asarray(self.phases_deg, dtype=float))
+        return np.zeros(len(self.harmonics))
+
+    @property
+    def label(self) -> str:
+        h = self.harmonics
+        if len(h) > 2 and list(h) == list(range(h[0], h[-1] + 1)):
+            return f"{self.fundamental_hz:g}x{h[0]}-{h[-1]}"
+        return f"{self.fundamental_hz:g}x" + ",".join(str(k) for k in h)
+
+
+@dataclass(frozen=True)
+class Broadband:
+    """White Gaussian noise of standard deviation ``std`` through ``B(z^-1)/A(z^-1)``.
+
+    ``b`` and ``a`` are in ascending powers of z^-1; the filter runs as second-order
+    sections (:func:`benchmark.lti.sos_from_tf`) from rest at ``t_on``, and its output
+    is zero outside ``[t_on, t_off)``. The noise is drawn from the run's seed
+    (labels ``"disturbance"``, the test id and the component index).
+    """
+
+    index: int
+    t_on: float
+    t_off: float
+    std: float
+    b: tuple[float, ...] = (1.0,)
+    a: tuple[float, ...] = (1.0,)
+    type: str = "broadband"
+
+    def sos(self) -> tuple[int, np.ndarray]:
+        """``(delay, sos)`` of the shaping filter."""
+        from .lti import sos_from_tf
+        return sos_from_tf(self.b, self.a)
+
+    @property
+    def label(self) -> str:
+        return "broadband"
+
+
+Component = Union[Tone, Harmonics, Broadband]
+
+
+# --------------------------------------------------------------------------- tests
 @dataclass(frozen=True)
 class Segment:
     """A time interval over which each tone's frequency moves linearly.
@@ -61,13 +322,25 @@ class TestSpec:
     Parameters
     ----------
     suite, test_id, kind : str
-        Suite name, test identifier and kind (one of ``simple_step``, ``step_change``, ``chirp``).
+        Suite name, test identifier and kind (``simple_step``, ``step_change``,
+        ``chirp``, or the free-text kind of a general test).
     amplitude : float
-        Amplitude of every tone (input units).
+        Default amplitude of every tone (input units); 0 for a general test of a suite
+        without ``[suite] amplitude``.
     duration : float
         Record length in s.
     segments : tuple of Segment
-        Frequency schedule while the disturbance is on.
+        Frequency schedule while the disturbance is on (protocol forms; empty for a
+        general test).
+    amplitudes, phases_deg : tuple of float
+        Protocol forms: per-tone amplitude and initial phase (degrees) at ``t_on``;
+        empty means ``amplitude`` and 0 for every tone.
+    components : tuple
+        General test: its :class:`Tone`, :class:`Harmonics` and :class:`Broadband` parts.
+    on_off : (float, float) or None
+        General test: ``(t_on, t_off)`` of the scoring windows.
+    metrics : MetricSettings
+        The suite's metric settings.
     """
 
     __test__ = False  # not a pytest test class
@@ -82,30 +355,96 @@ class TestSpec:
     """File the test was defined in (for error messages)."""
     source_field: str = field(default="", compare=False, repr=False)
     """Table of that file that defined the test (for error messages)."""
+    amplitudes: tuple[float, ...] = ()
+    phases_deg: tuple[float, ...] = ()
+    components: tuple[Component, ...] = ()
+    on_off: tuple[float, float] | None = None
+    metrics: MetricSettings = field(default_factory=MetricSettings, repr=False)
+
+    @property
+    def is_general(self) -> bool:
+        """Whether the test is of the general ``[[tests]]`` form."""
+        return self.on_off is not None
 
     @property
     def t_on(self) -> float:
         """Time the disturbance is switched on (s)."""
-        return self.segments[0].t_start
+        return self.on_off[0] if self.on_off is not None else self.segments[0].t_start
 
     @property
     def t_off(self) -> float:
         """Time the disturbance is switched off (s)."""
-        return self.segments[-1].t_end
+        return self.on_off[1] if self.on_off is not None else self.segments[-1].t_end
+
+    def _on_at_off(self, c) -> bool:
+        return c.t_on < self.t_off - _EPS and c.t_off >= self.t_off - _EPS
 
     @property
-    def n_tones(self) -> int:
-        """Number of simultaneous tones."""
-        return len(self.segments[0].f_start)
+    def da_tones_hz(self) -> tuple[float, ...]:
+        """Frequencies DA is measured at (Hz): the tones during the last segment, or for
+        a general test every tone and harmonic on at ``t_off`` (component order)."""
+        if not self.is_general:
+            return self.segments[-1].f_end
+        out: list[float] = []
+        for c in self.components:
+            if isinstance(c, Tone) and self._on_at_off(c):
+                out.append(c.frequency_at(self.t_off))
+            elif isinstance(c, Harmonics) and self._on_at_off(c):
+                out.extend(c.frequencies_hz)
+        return tuple(out)
 
     @property
     def final_tones_hz(self) -> tuple[float, ...]:
         """Tone frequencies during the last segment (the ones DA is measured at)."""
-        return self.segments[-1].f_end
+        return self.da_tones_hz
+
+    @property
+    def n_tones(self) -> int:
+        """Number of simultaneous tones (general test: of tones DA is measured at)."""
+        if self.is_general:
+            return len(self.da_tones_hz)
+        return len(self.segments[0].f_start)
+
+    @property
+    def tone_amplitudes(self) -> tuple[float, ...]:
+        """Protocol forms: the amplitude of each tone."""
+        if self.is_general:
+            return tuple(c.amplitude for c in self.components if isinstance(c, Tone))
+        return self.amplitudes or (self.amplitude,) * self.n_tones
+
+    @property
+    def harmonic_components(self) -> tuple[Harmonics, ...]:
+        """Harmonic sets on at ``t_off`` (the ones the harmonic metrics are measured on)."""
+        return tuple(c for c in self.components if isinstance(c, Harmonics) and self._on_at_off(c))
+
+    @property
+    def fundamental_hz(self) -> float | None:
+        """Fundamental of the harmonic sets on at ``t_off`` (one per test), else None."""
+        sets = self.harmonic_components
+        return sets[0].fundamental_hz if sets else None
+
+    @property
+    def harmonic_numbers(self) -> tuple[int, ...]:
+        """Sorted harmonic numbers on at ``t_off`` (union over the harmonic sets)."""
+        return tuple(sorted({h for c in self.harmonic_components for h in c.harmonics}))
+
+    @property
+    def peak_amplitude(self) -> float:
+        """Upper bound of ``|p|``: the sum of the tone and harmonic amplitudes (inf with noise)."""
+        if not self.is_general:
+            return float(sum(self.tone_amplitudes))
+        total = 0.0
+        for c in self.components:
+            if isinstance(c, Broadband):
+                return math.inf
+            total += c.amplitude if isinstance(c, Tone) else sum(c.amplitudes)
+        return total
 
     @property
     def tones_label(self) -> str:
-        """Frequencies of the test as text (first segment, or the chirp band)."""
+        """Frequencies of the test as text (first segment, the chirp band, or the components)."""
+        if self.is_general:
+            return ";".join(c.label for c in self.components)
         if self.kind == "chirp":
             return ";".join(f"{lo:g}-{hi:g}" for lo, hi in zip(self.segments[0].f_start, self.segments[1].f_end))
         return ";".join(f"{f:g}" for f in self.segments[0].f_start)
@@ -133,6 +472,11 @@ class TestSpec:
         return asdict(self)
 
 
+# --------------------------------------------------------------------------- parsing helpers
+def _is_number(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+
+
 def _check_freqs(table: Table, key: str, values, n: int | None) -> tuple[float, ...]:
     if not isinstance(values, list) or not values:
         raise table.error(key, "expected a non-empty array of frequencies in Hz")
@@ -146,6 +490,145 @@ def _check_freqs(table: Table, key: str, values, n: int | None) -> tuple[float, 
     return tuple(out)
 
 
+def _number_list(table: Table, key: str, values, n: int, *, positive: bool, what: str) -> tuple[float, ...]:
+    if not isinstance(values, list):
+        raise table.error(key, f"expected an array of {n} {what}, got {values!r}")
+    out = []
+    for i, v in enumerate(values):
+        if not _is_number(v) or (positive and v <= 0):
+            raise table.error(f"{key}[{i}]", f"expected {'a positive' if positive else 'a finite'} "
+                                             f"number ({what}), got {v!r}")
+        out.append(float(v))
+    if len(out) != n:
+        raise table.error(key, f"expected {n} {what} (one per tone), got {len(out)}")
+    return tuple(out)
+
+
+_PER_TONE = {"amplitudes": (True, "amplitudes"), "phases_deg": (False, "phases in degrees")}
+
+
+def _per_tone(table: Table, key: str, sizes: list[int]) -> list[tuple[float, ...]]:
+    """Optional per-tone values for tone sets of ``sizes``: one array (one value per tone,
+    for every set) or an array of arrays (one per set). Empty tuples when absent."""
+    if not table.has(key):
+        return [()] * len(sizes)
+    positive, what = _PER_TONE[key]
+    values = table.get(key, list)
+    if values and all(isinstance(v, list) for v in values):
+        if len(values) != len(sizes):
+            raise table.error(key, f"expected one array per tone set ({len(sizes)}), got {len(values)}")
+        return [_number_list(table, f"{key}[{i}]", v, n, positive=positive, what=what)
+                for i, (v, n) in enumerate(zip(values, sizes))]
+    if len(set(sizes)) > 1:
+        raise table.error(key, "expected one array per tone set (the sets have different numbers of tones)")
+    one = _number_list(table, key, values, sizes[0], positive=positive, what=what)
+    return [one] * len(sizes)
+
+
+def _on_off(t: Table, t_on_default: float | None, t_off_default: float | None,
+            duration: float) -> tuple[float, float]:
+    t_on = t.get("t_on", float, ... if t_on_default is None else t_on_default, nonnegative=True)
+    t_off = t.get("t_off", float, ... if t_off_default is None else t_off_default, positive=True)
+    if t_off <= t_on:
+        raise t.error("t_off", f"expected t_off > t_on = {t_on:g} s, got {t_off:g} s")
+    if t_off > duration + _EPS:
+        raise t.error("t_off", f"expected t_off <= suite.duration = {duration:g} s, got {t_off:g} s")
+    return t_on, t_off
+
+
+def _amplitude(t: Table, default: float | None, key: str = "amplitude") -> float:
+    value = t.get(key, float, None, positive=True)
+    if value is None:
+        if default is None:
+            raise t.error(key, "missing; expected a positive number (the suite declares no default amplitude)")
+        return default
+    return value
+
+
+def _parse_tone(c: Table, index: int, t_on: float, t_off: float, amplitude: float | None) -> Tone:
+    c.check_keys({"type", "frequency_hz", "f_start_hz", "f_end_hz", "amplitude", "phase_deg", "t_on", "t_off"})
+    if c.has("frequency_hz"):
+        if c.has("f_start_hz") or c.has("f_end_hz"):
+            raise c.error("frequency_hz", "either frequency_hz (constant) or f_start_hz and f_end_hz (a sweep)")
+        f0 = f1 = c.get("frequency_hz", float, positive=True)
+    elif c.has("f_start_hz") or c.has("f_end_hz"):
+        f0 = c.get("f_start_hz", float, positive=True)
+        f1 = c.get("f_end_hz", float, positive=True)
+    else:
+        raise c.error("frequency_hz", "missing; expected a positive frequency in Hz "
+                                      "(or f_start_hz and f_end_hz for a linear sweep)")
+    return Tone(index, t_on, t_off, f0, f1, _amplitude(c, amplitude), c.get("phase_deg", float, 0.0))
+
+
+def _parse_harmonics(c: Table, index: int, t_on: float, t_off: float, amplitude: float | None) -> Harmonics:
+    c.check_keys({"type", "fundamental_hz", "harmonics", "harmonic_range", "amplitudes", "amplitude",
+                  "decay_power", "phases_deg", "phases", "t_on", "t_off"})
+    f0 = c.get("fundamental_hz", float, positive=True)
+    if c.has("harmonics") == c.has("harmonic_range"):
+        raise c.error("harmonics", "either harmonics (an array of harmonic numbers) or "
+                                   "harmonic_range = [first, last]")
+    if c.has("harmonics"):
+        hs = c.get("harmonics", list)
+        if not hs:
+            raise c.error("harmonics", "expected a non-empty array of harmonic numbers")
+        for i, h in enumerate(hs):
+            if isinstance(h, bool) or not isinstance(h, int) or h < 1:
+                raise c.error(f"harmonics[{i}]", f"expected a positive integer harmonic number, got {h!r}")
+        if len(set(hs)) != len(hs):
+            raise c.error("harmonics", f"expected distinct harmonic numbers, got {hs}")
+        harmonics = tuple(hs)
+    else:
+        rng = c.get("harmonic_range", list)
+        if (len(rng) != 2 or any(isinstance(h, bool) or not isinstance(h, int) for h in rng)
+                or not 1 <= rng[0] <= rng[1]):
+            raise c.error("harmonic_range", f"expected [first, last] integers with 1 <= first <= last, got {rng!r}")
+        harmonics = tuple(range(rng[0], rng[1] + 1))
+    n = len(harmonics)
+    if c.has("amplitudes"):
+        if c.has("amplitude") or c.has("decay_power"):
+            raise c.error("amplitudes", "either amplitudes (one per harmonic) or amplitude with optional "
+                                        "decay_power")
+        amps = _number_list(c, "amplitudes", c.get("amplitudes", list), n, positive=True,
+                            what="amplitudes (one per harmonic)")
+    else:
+        a0 = _amplitude(c, amplitude)
+        p = c.get("decay_power", float, 0.0)
+        amps = tuple(a0 * float(h) ** (-p) for h in harmonics) if p else (a0,) * n
+    seeded = False
+    phases: tuple[float, ...] = ()
+    if c.has("phases"):
+        if c.has("phases_deg"):
+            raise c.error("phases", "either phases_deg (an array) or phases = \"seeded\"")
+        mode = c.get("phases", str)
+        if mode not in ("seeded", "zero"):
+            raise c.error("phases", f"expected \"seeded\" or \"zero\", got {mode!r}")
+        seeded = mode == "seeded"
+    elif c.has("phases_deg"):
+        phases = _number_list(c, "phases_deg", c.get("phases_deg", list), n, positive=False,
+                              what="phases in degrees (one per harmonic)")
+    return Harmonics(index, t_on, t_off, f0, harmonics, amps, phases, seeded)
+
+
+def _parse_broadband(c: Table, index: int, t_on: float, t_off: float) -> Broadband:
+    c.check_keys({"type", "std", "b", "a", "t_on", "t_off"})
+    std = c.get("std", float, positive=True)
+    b = tuple(c.numbers("b", [1.0]))
+    a = tuple(c.numbers("a", [1.0]))
+    if not b or not any(b):
+        raise c.error("b", "expected a non-zero numerator in ascending powers of z^-1")
+    if not a or a[0] == 0:
+        raise c.error("a", "expected a denominator in ascending powers of z^-1 with a[0] != 0")
+    from .lti import sos_from_tf, sos_is_stable
+    try:
+        _, sos = sos_from_tf(b, a)
+    except (ModelError, ValueError, np.linalg.LinAlgError) as exc:
+        raise c.error("a", f"a filter that factors into second-order sections ({exc})") from None
+    if not sos_is_stable(sos):
+        raise c.error("a", "a stable filter (every pole of B/A inside the unit circle)")
+    return Broadband(index, t_on, t_off, std, b, a)
+
+
+# --------------------------------------------------------------------------- suite
 @dataclass(frozen=True)
 class Suite:
     """A named suite of tests parsed from a scenario file.
@@ -157,9 +640,19 @@ class Suite:
     description : str
         One line about the suite.
     tests : tuple of TestSpec
-        Expanded tests, in file order (simple steps, step changes, chirps).
+        Expanded tests, in file order (simple steps, step changes, chirps, general tests).
     source : dict
         The validated declarative definition (round-trips through :meth:`from_data`).
+    specification : dict
+        Benchmark limits (``[specification]``).
+    algorithm_defaults : dict
+        Parameters passed to the algorithms that have them (``[algorithm_defaults]``).
+    plant : str
+        The plant the suite is written for (``[suite] plant``); "" when not named.
+    metrics : MetricSettings
+        Metric windows and spectral settings (``[metrics]``).
+    origin : str
+        File (or other origin) the suite was read from, for error messages.
     """
 
     name: str
@@ -168,6 +661,9 @@ class Suite:
     source: dict = field(repr=False, compare=True)
     specification: dict = field(default_factory=dict)
     algorithm_defaults: dict = field(default_factory=dict)
+    plant: str = ""
+    metrics: MetricSettings = field(default_factory=MetricSettings)
+    origin: str = field(default="", compare=False, repr=False)
 
     @classmethod
     def from_data(cls, data: dict, origin: str = "<data>") -> "Suite":
@@ -186,19 +682,64 @@ class Suite:
         raise UnknownNameError(f"test of suite {self.name}", test_id, [t.test_id for t in self.tests])
 
     def validate_for(self, fs: float) -> None:
-        """Check every frequency is below the Nyquist frequency of rate ``fs`` (Hz)."""
+        """Check the suite can run at rate ``fs`` (Hz): every frequency below Nyquist and
+        the PSD settings usable (nfft within the PSD window, bins up to ``ma_f_min_hz``)."""
         nyq = fs / 2
+
+        def fail(t: TestSpec, where: str, f: float, what: str = ""):
+            raise ConfigError(t.source_file or self.origin or self.name, where,
+                              f"frequencies below Nyquist ({nyq:g} Hz at fs = {fs:g} Hz) "
+                              f"for test {t.test_id}, got {what}{f:g} Hz")
+
         for t in self.tests:
+            where = t.source_field or f"test {t.test_id}"
             for seg in t.segments:
                 for f in seg.f_start + seg.f_end:
                     if f >= nyq:
-                        raise ConfigError(t.source_file or self.name, t.source_field or f"test {t.test_id}",
-                                          f"frequencies below Nyquist ({nyq:g} Hz at fs = {fs:g} Hz) "
-                                          f"for test {t.test_id}, got {f:g} Hz")
+                        fail(t, where, f)
+            for c in t.components:
+                cw = f"{where}.components[{c.index}]"
+                if isinstance(c, Tone):
+                    for f in (c.f_start_hz, c.f_end_hz):
+                        if f >= nyq:
+                            fail(t, cw, f)
+                elif isinstance(c, Harmonics):
+                    h = max(c.harmonics)
+                    if h * c.fundamental_hz >= nyq:
+                        fail(t, cw, h * c.fundamental_hz, f"harmonic {h} of {c.fundamental_hz:g} Hz = ")
+                    if c in t.harmonic_components:
+                        ratio = fs / c.fundamental_hz
+                        if abs(ratio - round(ratio)) > 1e-9:
+                            raise ConfigError(t.source_file or self.origin or self.name, f"{cw}.fundamental_hz",
+                                              f"a whole number of samples per period at fs = {fs:g} Hz for the "
+                                              f"harmonic metrics of test {t.test_id}, got fs / "
+                                              f"{c.fundamental_hz:g} Hz = {ratio:.6g}")
+                        w = self.metrics.harmonic_window_length_s
+                        if round(w * fs) < round(ratio):
+                            raise ConfigError(self.origin or self.name, "metrics.harmonic_window_s",
+                                              f"at least one period ({1 / c.fundamental_hz:g} s) for test "
+                                              f"{t.test_id}, got {w:g} s")
+        m = self.metrics
+        src = self.origin or self.name
+        n_psd = int(round(m.psd_window_length_s * fs))
+        if m.nfft is not None and m.nfft > n_psd:
+            raise ConfigError(src, "metrics.nfft", f"at most the {n_psd} samples of the PSD window "
+                                                   f"({m.psd_window_length_s:g} s at fs = {fs:g} Hz), got {m.nfft}")
+        if m.ma_f_min_hz > nyq:
+            raise ConfigError(src, "metrics.ma_f_min_hz", f"at most the Nyquist frequency {nyq:g} Hz, "
+                                                          f"got {m.ma_f_min_hz:g} Hz")
+        if m.nfft is None or m.da_half_band_hz is None:
+            for t in self.tests:
+                try:
+                    m.spectral(fs, t.da_tones_hz)
+                except ValueError as exc:
+                    raise ConfigError(src, "metrics.nfft", f"a PSD setting for test {t.test_id} at fs = {fs:g} Hz "
+                                                           f"(spectral_defaults: {exc})") from None
 
 
 def _parse(root: Table) -> Suite:
-    root.check_keys({"suite", "specification", "algorithm_defaults", "simple_step", "step_changes", "chirp"})
+    root.check_keys({"suite", "specification", "algorithm_defaults", "metrics", "simple_step", "step_changes",
+                     "chirp", "tests"})
     ad = root.table("algorithm_defaults")
     for key, value in ad.data.items():
         if not isinstance(value, (int, float, str, bool)):
@@ -208,47 +749,72 @@ def _parse(root: Table) -> Suite:
     sp.check_keys({"transient_s", "ga_db", "da_db", "ma_db"})
     specification = {k: sp.get(k, float, positive=True) for k in sp.data}
     s = root.table("suite")
-    s.check_keys({"name", "description", "amplitude", "duration"})
+    s.check_keys({"name", "description", "plant", "amplitude", "duration"})
     name = s.get("name", str)
-    amplitude = s.get("amplitude", float, positive=True)
+    plant = s.get("plant", str, "")
+    if s.has("plant") and not plant.strip():
+        raise s.error("plant", "expected a plant name, got an empty string")
+    amplitude = s.get("amplitude", float, None, positive=True)
+    if amplitude is None and any(root.has(k) for k in ("simple_step", "step_changes", "chirp")):
+        raise s.error("amplitude", "missing; expected a number (the tone amplitude of simple_step, "
+                                   "step_changes and chirp tests)")
     duration = s.get("duration", float, positive=True)
+    metrics = MetricSettings.from_table(root.table("metrics"))
     tests: list[TestSpec] = []
+    need_on = metrics.min_on_s
+    psd_before = metrics.psd_window_before_off_s[0]
 
-    def add(test_id: str, kind: str, segments: list[Segment], where: Table):
+    def check_windows(t_on: float, t_off: float, where: Table, key: str = "t_on"):
+        if t_off - t_on < need_on - _EPS or t_off < psd_before - _EPS:
+            raise where.error(key, f"a disturbance on for at least {need_on:g} s and ending at {psd_before:g} s "
+                                   f"or later (GA uses its last {metrics.ga_window_s:g} s, the PSD the window "
+                                   f"{psd_before:g} to {metrics.psd_window_before_off_s[1]:g} s before it ends); "
+                                   f"it is on over [{t_on:g}, {t_off:g}) s")
+
+    def unique(test_id: str, where: Table, key: str):
+        if any(t.test_id == test_id for t in tests):
+            raise where.error(key, f"unique tests, '{test_id}' appears twice")
+
+    def add(test_id: str, kind: str, segments: list[Segment], where: Table,
+            amplitudes: tuple[float, ...] = (), phases: tuple[float, ...] = ()):
         t_prev = 0.0
         for seg in segments:
-            if seg.t_start < t_prev - 1e-12:
+            if seg.t_start < t_prev - _EPS:
                 raise where.error("t_on", "segments in time order without overlap")
             if seg.t_end <= seg.t_start:
                 raise where.error("t_on", "positive segment durations")
             t_prev = seg.t_end
         t_on, t_off = segments[0].t_start, segments[-1].t_end
-        if t_off - t_on < 3.0 - 1e-12 or t_off < 4.0 - 1e-12:
-            raise where.error("t_on", "a disturbance on for at least 3 s and ending at 4 s or later "
-                                      f"(GA uses its last 3 s, the PSD the window 4 to 1 s before it ends); "
-                                      f"it is on over [{t_on:g}, {t_off:g}) s")
-        if segments[-1].t_end > duration + 1e-12:
+        check_windows(t_on, t_off, where)
+        if segments[-1].t_end > duration + _EPS:
             raise where.error("t_on", f"the disturbance to end by suite.duration = {duration:g} s, "
                                       f"it ends at {segments[-1].t_end:g} s")
-        if any(t.test_id == test_id for t in tests):
-            raise where.error("tones_hz", f"unique tests, '{test_id}' appears twice")
+        unique(test_id, where, "tones_hz")
         tests.append(TestSpec(name, test_id, kind, amplitude, duration, tuple(segments),
-                              where.source, where.path))
+                              where.source, where.path, amplitudes, phases, metrics=metrics))
 
     if root.has("simple_step"):
         st = root.table("simple_step")
-        st.check_keys({"t_on", "t_off", "tones_hz"})
+        st.check_keys({"t_on", "t_off", "tones_hz", "amplitudes", "phases_deg"})
         t_on = st.get("t_on", float, nonnegative=True)
         t_off = st.get("t_off", float, positive=True)
-        if t_off - t_on < 3.0:
-            raise st.error("t_off", f"at least 3 s after t_on (GA uses the last 3 s), got {t_off - t_on:g} s")
-        for i, tones in enumerate(st.get("tones_hz", list)):
-            f = _check_freqs(st, f"tones_hz[{i}]", tones, None)
-            add("step-" + "-".join(f"{x:g}" for x in f), "simple_step", [Segment(t_on, t_off, f, f)], st)
+        need = max(need_on, metrics.transient_window_after_on_s[1])
+        if t_off - t_on < need - _EPS:
+            raise st.error("t_off", f"at least {need:g} s after t_on (GA uses the last {metrics.ga_window_s:g} s, "
+                                    f"the transient ratio the window [t_on + "
+                                    f"{metrics.transient_window_after_on_s[0]:g}, t_on + "
+                                    f"{metrics.transient_window_after_on_s[1]:g})), got {t_off - t_on:g} s")
+        sets = [_check_freqs(st, f"tones_hz[{i}]", tones, None)
+                for i, tones in enumerate(st.get("tones_hz", list))]
+        sizes = [len(f) for f in sets]
+        amps = _per_tone(st, "amplitudes", sizes)
+        phases = _per_tone(st, "phases_deg", sizes)
+        for f, a, p in zip(sets, amps, phases):
+            add("step-" + "-".join(f"{x:g}" for x in f), "simple_step", [Segment(t_on, t_off, f, f)], st, a, p)
 
     if root.has("step_changes"):
         sc = root.table("step_changes")
-        sc.check_keys({"t_on", "segment", "order", "series"})
+        sc.check_keys({"t_on", "segment", "order", "series", "amplitudes", "phases_deg"})
         t_on = sc.get("t_on", float, nonnegative=True)
         seg_len = sc.get("segment", float, positive=True)
         order = sc.get("order", list)
@@ -261,14 +827,17 @@ def _parse(root: Table) -> Suite:
             for key in sorted(set(order)):
                 seqs[key] = _check_freqs(series, key, series.get(key, list), n)
                 n = len(seqs[key])
-            series.check_keys({"id", *order})
+            series.check_keys({"id", "amplitudes", "phases_deg", *order})
+            per = {}
+            for key in ("amplitudes", "phases_deg"):
+                per[key] = (_per_tone(series, key, [n]) if series.has(key) else _per_tone(sc, key, [n]))[0]
             segs = [Segment(t_on + i * seg_len, t_on + (i + 1) * seg_len, seqs[o], seqs[o])
                     for i, o in enumerate(order)]
-            add(f"change-{sid}", "step_change", segs, series)
+            add(f"change-{sid}", "step_change", segs, series, per["amplitudes"], per["phases_deg"])
 
     if root.has("chirp"):
         ch = root.table("chirp")
-        ch.check_keys({"t_on", "t_sweep", "sweep", "hold", "bands_hz"})
+        ch.check_keys({"t_on", "t_sweep", "sweep", "hold", "bands_hz", "amplitudes", "phases_deg"})
         t_on = ch.get("t_on", float, nonnegative=True)
         t_sweep = ch.get("t_sweep", float, positive=True)
         sweep = ch.get("sweep", float, positive=True)
@@ -286,17 +855,59 @@ def _parse(root: Table) -> Suite:
         if not lo:
             raise ch.error("bands_hz", "expected at least one band")
         lo, hi = tuple(lo), tuple(hi)
+        amps = _per_tone(ch, "amplitudes", [len(lo)])[0]
+        phases = _per_tone(ch, "phases_deg", [len(lo)])[0]
         t1 = t_sweep
         segs = [Segment(t_on, t1, lo, lo), Segment(t1, t1 + sweep, lo, hi),
                 Segment(t1 + sweep, t1 + sweep + hold, hi, hi),
                 Segment(t1 + sweep + hold, t1 + 2 * sweep + hold, hi, lo),
                 Segment(t1 + 2 * sweep + hold, t1 + 2 * sweep + 2 * hold, lo, lo)]
-        add("chirp-" + "-".join(f"{a:g}to{b:g}" for a, b in zip(lo, hi)), "chirp", segs, ch)
+        add("chirp-" + "-".join(f"{a:g}to{b:g}" for a, b in zip(lo, hi)), "chirp", segs, ch, amps, phases)
+
+    for gt in root.tables("tests"):
+        gt.check_keys({"id", "kind", "t_on", "t_off", "components"})
+        test_id = gt.get("id", str)
+        if not test_id.strip():
+            raise gt.error("id", "expected a non-empty test id")
+        t_on, t_off = _on_off(gt, None, None, duration)
+        check_windows(t_on, t_off, gt)
+        comps: list[Component] = []
+        for i, c in enumerate(gt.tables("components")):
+            ctype = c.get("type", str)
+            if ctype not in COMPONENT_TYPES:
+                raise c.error("type", f"expected one of {', '.join(COMPONENT_TYPES)}, got {ctype!r}")
+            c_on, c_off = _on_off(c, t_on, t_off, duration)
+            if ctype == "tone":
+                comps.append(_parse_tone(c, i, c_on, c_off, amplitude))
+            elif ctype == "harmonics":
+                comps.append(_parse_harmonics(c, i, c_on, c_off, amplitude))
+            else:
+                comps.append(_parse_broadband(c, i, c_on, c_off))
+        if not comps:
+            raise gt.error("components", "expected at least one component ([[tests.components]])")
+        default_kind = ("harmonics" if any(isinstance(c, Harmonics) for c in comps)
+                        else "tones" if any(isinstance(c, Tone) for c in comps) else "broadband")
+        kind = gt.get("kind", str, default_kind)
+        if not kind.strip() or kind in KINDS:
+            raise gt.error("kind", f"a free-text kind other than {', '.join(KINDS)} (those come from their "
+                                   f"own tables), got {kind!r}")
+        spec = TestSpec(name, test_id, kind, amplitude or 0.0, duration, (), gt.source, gt.path,
+                        components=tuple(comps), on_off=(t_on, t_off), metrics=metrics)
+        fundamentals = {c.fundamental_hz for c in spec.harmonic_components}
+        if len(fundamentals) > 1:
+            raise gt.error("components", "one fundamental per test among the harmonic sets on at t_off, got "
+                                         + ", ".join(f"{f:g}" for f in sorted(fundamentals)) + " Hz")
+        if spec.harmonic_components and t_off - t_on < metrics.harmonic_window_length_s - _EPS:
+            raise gt.error("t_on", f"a disturbance on for at least {metrics.harmonic_window_length_s:g} s "
+                                   f"(the harmonic metrics use its last {metrics.harmonic_window_length_s:g} s); "
+                                   f"it is on over [{t_on:g}, {t_off:g}) s")
+        unique(test_id, gt, "id")
+        tests.append(spec)
 
     if not tests:
-        raise root.error("simple_step", "at least one of simple_step, step_changes, chirp")
+        raise root.error("simple_step", "at least one of simple_step, step_changes, chirp, tests")
     return Suite(name, s.get("description", str, ""), tuple(tests), root.data, specification,
-                 algorithm_defaults)
+                 algorithm_defaults, plant, metrics, root.source)
 
 
 def suite_names() -> list[str]:
@@ -304,18 +915,52 @@ def suite_names() -> list[str]:
     return sorted(p.stem for p in data_dir("scenarios").glob("*.toml") if p.stem != "thresholds")
 
 
-def load_suite(name_or_path: str) -> Suite:
-    """Load a suite by name (``scenarios/<name>.toml``) or by file path."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = data_dir("scenarios") / f"{name_or_path}.toml"
+def _looks_like_path(text: str) -> bool:
+    seps = {"/", os.sep} | ({os.altsep} if os.altsep else set())
+    return text.endswith(".toml") or any(c in text for c in seps) or text.startswith(("~", "."))
+
+
+def load_suite(name_or_path: str | os.PathLike) -> Suite:
+    """Load a suite by name (``scenarios/<name>.toml``) or by file path.
+
+    A path is anything ending in ``.toml``, holding a directory separator or starting
+    with ``~`` or ``.`` (``~`` is expanded). A bare file name such as ``level1.toml``
+    that is not in the working directory is looked up in the scenarios folder.
+    A missing file is a one-line :class:`~benchmark.errors.ConfigError`; an unknown
+    name an :class:`~benchmark.errors.UnknownNameError` listing the known suites.
+    """
+    text = os.fspath(name_or_path)
+    if not isinstance(text, str) or not text.strip():
+        raise UnknownNameError("suite", str(text), suite_names())
+    if not isinstance(name_or_path, os.PathLike) and not _looks_like_path(text):
+        path = data_dir("scenarios") / f"{text}.toml"
         if not path.is_file():
-            raise UnknownNameError("suite", name_or_path, suite_names())
-    suite = _parse(read_toml(path))
-    return suite
+            raise UnknownNameError("suite", text, suite_names())
+        return _parse(read_toml(path))
+    path = Path(text).expanduser()
+    if not path.exists() and not path.is_absolute() and len(path.parts) == 1:
+        packaged = data_dir("scenarios") / path.name
+        if packaged.is_file():
+            path = packaged
+    if not path.exists():
+        raise ConfigError(path, "(file)", "an existing suite file (no such file; give a suite name "
+                                          f"({', '.join(suite_names())}) or a path to a .toml file)")
+    if not path.is_file():
+        raise ConfigError(path, "(file)", "a suite file, got a directory")
+    try:
+        table = read_toml(path)
+    except OSError as exc:
+        raise ConfigError(path, "(file)", f"a readable file ({exc.strerror or exc})") from None
+    return _parse(table)
 
 
-def disturbance(test: TestSpec, fs: float, n_samples: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+# --------------------------------------------------------------------------- disturbances
+def _on_mask(t: np.ndarray, t_start: float, t_end: float) -> np.ndarray:
+    return (t >= t_start - _EPS) & (t < t_end - _EPS)
+
+
+def disturbance(test: TestSpec, fs: float, n_samples: int | None = None, *,
+                seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Disturbance record of a test and each tone's instantaneous frequency.
 
     Parameters
@@ -325,28 +970,68 @@ def disturbance(test: TestSpec, fs: float, n_samples: int | None = None) -> tupl
         Sampling rate in Hz; sample k is at t = k / fs.
     n_samples : int, optional
         Record length (default ``round(test.duration * fs)``).
+    seed : int, default 0
+        Root seed of the run: seeded harmonic phases and broadband noise are drawn from
+        ``derive_rng(seed, "disturbance", test_id, str(component index))``. Tests without
+        seeded parts (every protocol test) do not depend on it.
 
     Returns
     -------
     p : numpy.ndarray
-        ``amplitude * sum_i sin(phi_i(t))`` while on, 0 elsewhere; ``phi_i`` is the exact
-        integral of ``2 pi f_i(t)`` from ``t_on``, so it starts at 0 and is continuous.
-    freqs : numpy.ndarray, shape (n_tones, n_samples)
-        Instantaneous frequency of each tone in Hz (NaN while off).
+        Protocol forms: ``sum_i amplitude_i * sin(phi_i(t))`` while on, 0 elsewhere;
+        ``phi_i`` is the initial phase plus the exact integral of ``2 pi f_i(t)`` from
+        ``t_on``, so it is continuous. General tests: the sum of the components.
+    freqs : numpy.ndarray, shape (n_tracks, n_samples)
+        Instantaneous frequency in Hz (NaN while off) of each tone (protocol forms), or
+        of each tone component and each harmonic set's fundamental (general tests).
     """
     n = int(round(test.duration * fs)) if n_samples is None else int(n_samples)
     t = np.arange(n) / fs
     p = np.zeros(n)
+    if test.is_general:
+        return _general(test, fs, t, p, seed)
     freqs = np.full((test.n_tones, n), np.nan)
-    phase0 = np.zeros(test.n_tones)
+    amps = test.tone_amplitudes
+    phase0 = np.deg2rad(np.asarray(test.phases_deg, dtype=float)) if test.phases_deg else np.zeros(test.n_tones)
     for seg in test.segments:
-        mask = (t >= seg.t_start - 1e-12) & (t < seg.t_end - 1e-12)
+        mask = _on_mask(t, seg.t_start, seg.t_end)
         tau = t[mask] - seg.t_start
         length = seg.t_end - seg.t_start
         for i, (fa, fb) in enumerate(zip(seg.f_start, seg.f_end)):
             slope = (fb - fa) / length
             phase = phase0[i] + 2 * np.pi * (fa * tau + 0.5 * slope * tau**2)
-            p[mask] += test.amplitude * np.sin(phase)
+            p[mask] += amps[i] * np.sin(phase)
             freqs[i, mask] = fa + slope * tau
             phase0[i] += 2 * np.pi * (fa * length + 0.5 * slope * length**2)
+    return p, freqs
+
+
+def _general(test: TestSpec, fs: float, t: np.ndarray, p: np.ndarray, seed: int):
+    tracks = [c for c in test.components if isinstance(c, (Tone, Harmonics))]
+    freqs = np.full((len(tracks), t.size), np.nan)
+    row = 0
+    for c in test.components:
+        mask = _on_mask(t, c.t_on, c.t_off)
+        tau = t[mask] - c.t_on
+        if isinstance(c, Tone):
+            slope = (c.f_end_hz - c.f_start_hz) / (c.t_off - c.t_on)
+            phase = np.deg2rad(c.phase_deg) + 2 * np.pi * (c.f_start_hz * tau + 0.5 * slope * tau**2)
+            p[mask] += c.amplitude * np.sin(phase)
+            freqs[row, mask] = c.f_start_hz + slope * tau
+            row += 1
+        elif isinstance(c, Harmonics):
+            phases = c.phases_rad(seed, test.test_id)
+            part = np.zeros(tau.size)
+            for h, a, ph in zip(c.harmonics, c.amplitudes, phases):
+                part += a * np.sin(2 * np.pi * h * c.fundamental_hz * tau + ph)
+            p[mask] += part
+            freqs[row, mask] = c.fundamental_hz
+            row += 1
+        else:
+            from .lti import sos_filter
+            from .plant import derive_rng
+            rng = derive_rng(seed, "disturbance", test.test_id, str(c.index))
+            white = c.std * rng.standard_normal(int(np.count_nonzero(mask)))
+            delay, sos = c.sos()
+            p[mask] += sos_filter(sos, white, delay)
     return p, freqs

@@ -2,34 +2,69 @@
 
 Pure functions over arrays; every value is a named, unit-suffixed column of the
 summary table (``_db`` dB, ``_hz`` Hz, ``_s`` s, ``_pct`` %, energies ``e2_*`` in
-output-unit^2 (V^2 on the active suspension), amplitudes ``max_abs_*`` in output units).
+output-unit^2 (V^2 on the active suspension), amplitudes ``max_abs_*``, ``sigma3_*``
+and ``*3s_*`` in output units). Every window, band and spectral setting comes from the
+suite's :class:`~benchmark.scenarios.MetricSettings`; nothing here knows a plant.
+
+Columns by test form:
+
+* every test: ``ga_db``, ``ga_noise_only_db``, ``da_<i>_db`` and ``da_min_db`` (at
+  ``test.da_tones_hz``), ``ma_db``, ``ma_hz``, ``e2_residual``, ``e2_transient``,
+  ``max_abs_e``, ``sigma3_ol``, ``sigma3_cl``, ``sigma3_reduction_pct`` and, with a
+  specification, ``bsi_ga_pct``, ``bsi_da_pct``, ``bsi_ma_pct``;
+* ``simple_step``: ``t_ratio``, ``t_score_pct``, ``transient_duration_s``, ``bsi_pct``;
+* ``step_change``: ``step<j>_hz``, ``e2_step<j>``, ``max_abs_step<j>``;
+* ``chirp``: ``ms_up``, ``ms_down``, ``max_abs_up``, ``max_abs_down``;
+* a general test with harmonic sets on at ``t_off`` (one fundamental ``f0``), over the
+  whole periods of the harmonic window ``[t_off - harmonic_window_s, t_off)``:
+  ``harm_att_min_db``, ``harm_att_mean_db`` (mean of the per-harmonic dB values),
+  ``harm_att_min_h`` (the harmonic of the minimum), ``runout3s_ol``, ``runout3s_cl``
+  (3 sigma of the whole signal), ``rro3s_ol``, ``rro3s_cl`` (repeatable part),
+  ``nrro3s_ol``, ``nrro3s_cl`` (non-repeatable part), ``rro3s_reduction_pct``,
+  ``nrro3s_reduction_pct``, ``runout3s_reduction_pct`` (``100 (1 - cl/ol)``).
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from . import metrics as m
-from .scenarios import TestSpec
+from .scenarios import MetricSettings, TestSpec
 
-__all__ = ["score_test", "BASE_COLUMNS"]
+__all__ = ["score_test", "BASE_COLUMNS", "HARMONIC_COLUMNS"]
 
 BASE_COLUMNS = ("ga_db", "ga_noise_only_db", "da_min_db", "ma_db", "ma_hz", "e2_residual",
                 "max_abs_e", "sigma3_ol", "sigma3_cl", "sigma3_reduction_pct")
+HARMONIC_COLUMNS = ("harm_att_min_db", "harm_att_mean_db", "harm_att_min_h", "runout3s_ol", "runout3s_cl",
+                    "rro3s_ol", "rro3s_cl", "nrro3s_ol", "nrro3s_cl", "runout3s_reduction_pct",
+                    "rro3s_reduction_pct", "nrro3s_reduction_pct")
 
 
-def _attenuation(test: TestSpec, fs: float, y_ol, y_cl, y_noise, spec: dict) -> dict:
+def _reduction_pct(ol: float, cl: float) -> float:
+    return 100.0 * (1.0 - cl / ol) if ol > 0.0 else math.nan
+
+
+def _attenuation(test: TestSpec, fs: float, y_ol, y_cl, y_noise, spec: dict, ms: MetricSettings) -> dict:
     t_on, t_off = test.t_on, test.t_off
-    psd_window = (t_off - 4.0, t_off - 1.0)   # 16-19 s for the simple step test
+    psd_window = ms.psd_window(t_off)   # 16-19 s for the GIPSA simple step test
+    tones = test.da_tones_hz
+    nfft, half_band = ms.spectral(fs, tones)
     row = {
-        "ga_db": m.global_attenuation(y_ol, y_cl, fs, t_off=t_off),
-        "ga_noise_only_db": m.global_attenuation(y_ol, y_noise, fs, t_off=t_off),
+        "ga_db": m.global_attenuation(y_ol, y_cl, fs, t_off=t_off, window_s=ms.ga_window_s),
+        "ga_noise_only_db": m.global_attenuation(y_ol, y_noise, fs, t_off=t_off, window_s=ms.ga_window_s),
     }
-    da = m.disturbance_attenuation(y_ol, y_cl, fs, test.final_tones_hz, window=psd_window)
-    for i, value in enumerate(da, start=1):
-        row[f"da_{i}_db"] = float(value)
-    row["da_min_db"] = float(np.min(da))
-    row["ma_db"], row["ma_hz"] = m.max_amplification(y_ol, y_cl, fs, window=psd_window)
-    row["e2_residual"] = m.energy(y_cl, fs, t_off - 3.0, t_off, remove_mean_until=t_off)
+    if tones:
+        da = m.disturbance_attenuation(y_ol, y_cl, fs, tones, window=psd_window, nfft=nfft,
+                                       half_band_hz=half_band)
+        for i, value in enumerate(da, start=1):
+            row[f"da_{i}_db"] = float(value)
+        row["da_min_db"] = float(np.min(da))
+    else:   # broadband only: no tone to measure DA at
+        row["da_min_db"] = math.nan
+    row["ma_db"], row["ma_hz"] = m.max_amplification(y_ol, y_cl, fs, window=psd_window, nfft=nfft,
+                                                     f_min=ms.ma_f_min_hz)
+    row["e2_residual"] = m.energy(y_cl, fs, t_off - ms.residual_window_s, t_off, remove_mean_until=t_off)
     row["max_abs_e"] = m.max_abs(y_cl, fs, t_on, t_off)
     on = m.window_slice(fs, t_on, t_off)
     row["sigma3_ol"] = m.three_sigma(y_ol[on])
@@ -37,13 +72,32 @@ def _attenuation(test: TestSpec, fs: float, y_ol, y_cl, y_noise, spec: dict) -> 
     row["sigma3_reduction_pct"] = m.three_sigma_reduction_pct(y_ol[on], y_cl[on])
     if spec:
         row["bsi_ga_pct"] = m.ga_satisfaction_pct(row["ga_db"], spec["ga_db"])
-        row["bsi_da_pct"] = m.da_satisfaction_pct(row["da_min_db"], spec["da_db"])
+        if tones:
+            row["bsi_da_pct"] = m.da_satisfaction_pct(row["da_min_db"], spec["da_db"])
         row["bsi_ma_pct"] = m.ma_satisfaction_pct(row["ma_db"], spec["ma_db"])
     return row
 
 
+def _harmonic(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings) -> dict:
+    f0, hs = test.fundamental_hz, test.harmonic_numbers
+    window = ms.harmonic_window(test.t_off)
+    att = m.harmonic_attenuation_db(y_ol, y_cl, fs, f0, hs, window)
+    j = int(np.argmin(att))
+    ol = m.runout_three_sigma(y_ol, fs, f0, window)
+    cl = m.runout_three_sigma(y_cl, fs, f0, window)
+    return {
+        "harm_att_min_db": float(att[j]), "harm_att_mean_db": float(np.mean(att)), "harm_att_min_h": int(hs[j]),
+        "runout3s_ol": ol.total, "runout3s_cl": cl.total, "rro3s_ol": ol.rro, "rro3s_cl": cl.rro,
+        "nrro3s_ol": ol.nrro, "nrro3s_cl": cl.nrro,
+        "runout3s_reduction_pct": _reduction_pct(ol.total, cl.total),
+        "rro3s_reduction_pct": _reduction_pct(ol.rro, cl.rro),
+        "nrro3s_reduction_pct": _reduction_pct(ol.nrro, cl.nrro),
+    }
+
+
 def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
-               y_noise: np.ndarray, specification: dict | None = None) -> dict:
+               y_noise: np.ndarray, specification: dict | None = None,
+               metrics: MetricSettings | None = None) -> dict:
     """All metrics of one test as a flat dict of named columns.
 
     Parameters
@@ -58,30 +112,39 @@ def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
         Open loop with the same noise and no disturbance (for ``ga_noise_only_db``).
     specification : dict, optional
         Benchmark limits (``ga_db``, ``da_db``, ``ma_db``) for the satisfaction columns.
+    metrics : MetricSettings, optional
+        The suite's metric settings (``Suite.metrics``); default the settings the test
+        was parsed with (``test.metrics``, the same object for a parsed suite).
 
     Returns
     -------
     dict
     """
     spec = specification or {}
-    row = _attenuation(test, fs, y_ol, y_cl, y_noise, spec)
+    ms = metrics if metrics is not None else test.metrics
+    row = _attenuation(test, fs, y_ol, y_cl, y_noise, spec, ms)
     t_on, t_off = test.t_on, test.t_off
-    row["e2_transient"] = m.energy(y_cl, fs, t_on, t_on + 3.0, remove_mean_until=t_off)
-    if test.kind == "simple_step":
-        row["t_ratio"] = m.transient_ratio(y_cl, fs, t_on=t_on, t_off=t_off)
+    row["e2_transient"] = m.energy(y_cl, fs, t_on, t_on + ms.transient_energy_window_s, remove_mean_until=t_off)
+    if test.kind == "simple_step" and not test.is_general:
+        row["t_ratio"] = m.transient_ratio(y_cl, fs, t_on=t_on, t_off=t_off,
+                                           transient_window=ms.transient_window_after_on_s,
+                                           residual_window_s=ms.residual_window_s)
         row["t_score_pct"] = m.transient_score_pct(row["t_ratio"])
-        row["transient_duration_s"] = m.transient_duration(y_cl, fs, t_on=t_on, t_end=t_off)
+        row["transient_duration_s"] = m.transient_duration(y_cl, fs, t_on=t_on, t_end=t_off,
+                                                           sigma_window_s=ms.residual_window_s)
         if spec:
             row["bsi_pct"] = m.benchmark_satisfaction_pct(
                 [row["t_score_pct"], row["bsi_ga_pct"], row["bsi_da_pct"], row["bsi_ma_pct"]])
-    elif test.kind == "step_change":
+    elif test.kind == "step_change" and not test.is_general:
         for j, (t_step, label) in enumerate(test.transitions(), start=1):
-            seg_end = min(t_step + 3.0, t_off)
+            seg_end = min(t_step + ms.step_energy_window_s, t_off)
             row[f"step{j}_hz"] = label
             row[f"e2_step{j}"] = m.energy(y_cl, fs, t_step, seg_end, remove_mean_until=t_off)
-            row[f"max_abs_step{j}"] = m.max_abs(y_cl, fs, t_step, min(t_step + 1.0, t_off))
-    elif test.kind == "chirp":
+            row[f"max_abs_step{j}"] = m.max_abs(y_cl, fs, t_step, min(t_step + ms.step_max_window_s, t_off))
+    elif test.kind == "chirp" and not test.is_general:
         for start, end, direction in test.sweeps():
             row[f"ms_{direction}"] = m.mean_square(y_cl, fs, start, end)
             row[f"max_abs_{direction}"] = m.max_abs(y_cl, fs, start, end)
+    if test.harmonic_components:
+        row.update(_harmonic(test, fs, y_ol, y_cl, ms))
     return row

@@ -19,3 +19,24 @@ def short_suite(n_tones: int = 1, name: str = "short") -> Suite:
         "chirp": {"t_on": 1.0, "t_sweep": 2.0, "sweep": 1.0, "hold": 1.5,
                   "bands_hz": [[50 + 15 * i, 60 + 15 * i] for i in range(n_tones)]},
     }, origin="tests/helpers.py")
+
+
+def general_data(components: list[dict], *, fs_duration: float = 6.0, t_on: float = 1.0, t_off: float = 5.0,
+                 metrics: dict | None = None, name: str = "general", test_id: str = "g1",
+                 kind: str | None = None, amplitude: float | None = 0.1) -> dict:
+    """Declarative data of a suite holding one general ``[[tests]]`` test of ``components``."""
+    suite = {"name": name, "description": "general test form", "duration": fs_duration}
+    if amplitude is not None:
+        suite["amplitude"] = amplitude
+    test = {"id": test_id, "t_on": t_on, "t_off": t_off, "components": components}
+    if kind is not None:
+        test["kind"] = kind
+    data = {"suite": suite, "tests": [test]}
+    if metrics is not None:
+        data["metrics"] = metrics
+    return data
+
+
+def general_suite(components: list[dict], **kwargs) -> Suite:
+    """A parsed suite of one general test (see :func:`general_data`)."""
+    return Suite.from_data(general_data(components, **kwargs), origin="tests/helpers.py")

@@ -191,6 +191,9 @@ def suites(draw):
     return {
         "suite": {"name": "random", "description": "hypothesis", "amplitude": draw(st.sampled_from([0.05, 0.1])),
                   "duration": t_on + max(length, 5 * seg, 2 + 2 * 1.0 + 2 * 0.5) + 1.0},
+        # GIPSA-like suites: the benchmark's PSD settings (tones may be closer than the
+        # spacing spectral_defaults would resolve, e.g. chirps ending 1 Hz apart)
+        "metrics": {"nfft": 512, "da_half_band_hz": 2.0},
         "simple_step": {"t_on": t_on, "t_off": t_on + length, "tones_hz": tones},
         "step_changes": {"t_on": t_on, "segment": seg, "order": ["seq1", "seq2", "seq1", "seq3", "seq1"],
                          "series": [dict(id="A", **seqs)]},
