@@ -66,6 +66,46 @@ Butterworth high-pass at 150 Hz and a 2nd-order low-pass at 25 Hz, both with gai
 (:class:`ButterworthWeight`): the ratio of the band error to the out-of-band gain of
 ``MP`` is the design's trade-off knob.  An optional ``w3`` bounds ``|M|`` itself.
 
+Other bands: ``band_hz=(lo, hi)`` derives the weights not given explicitly from the band
+(:func:`default_weights`): ``W1 = BandWeight(lo, hi)``, ``W2`` the same two rows with
+corners scaled with the band, high-pass at ``hi * 150/95`` (clipped to ``0.45 fs``; the
+band must end below ``0.45 fs``) and low-pass at ``lo * 25/50``.  ``band_hz=(50, 95)``
+reproduces :data:`DEFAULT_W1`, :data:`DEFAULT_W2` and the default design bit for bit.
+
+Plants with poles on or outside the unit circle
+-----------------------------------------------
+A rigid-body stage is a double integrator, ZOH-discretised
+:math:`G = k T^2/2\; z^{-1}(1 + z^{-1})/(1 - z^{-1})^2`: ``|P| = inf`` at DC and
+:math:`z^{-m}/P` has a double zero at ``z = 1`` that ``M`` must reproduce.  The poles
+``p_i`` of ``P`` with ``|p_i| >= 1 - 1e-6`` (a tolerance on the modulus: lightly damped
+modes with ``|p| < 1 - 1e-6`` stay in ``P``) are factored out,
+
+.. math::  D_u(z^{-1}) = \prod_i (1 - p_i z^{-1}), \qquad P_s = P D_u ,
+
+``P_s`` stable.  The cancellation is exact: in zpk form the poles are removed from the
+list of ``P`` (``D_u`` contributes one pole at the origin each), no polynomial is divided
+or expanded.  ``M_s`` is designed for ``P_s`` with the same weights, grid and basis
+construction (``W3`` rows weight ``M_s D_u``), and ``M = M_s D_u``: it has a zero at each
+``p_i`` and a pole at the origin per ``p_i``, so ``M P = M_s P_s`` exactly and ``M`` is
+stable by construction, and every quantity of the LP is computed from ``P_s`` (finite on
+the whole circle).  ``zeros``, ``poles``, ``gain``, ``sos`` and ``state_space`` are those
+of the full ``M`` (the realisation is ``D_u``'s first- and second-order FIR sections
+followed by ``M_s``'s basis; it is no longer input-normal).  A multiple pole comes out of
+:func:`numpy.roots` split by about ``eps**(1/k)`` (``1 +- 2e-8`` for the double
+integrator); the factored poles closer than 1e-4 to each other are replaced by their
+centroid (accurate to about ``eps``), so the zeros of ``M`` sit at ``z = 1`` to rounding.
+``info`` records ``n_factored_poles``, ``factored_poles`` (``z`` plane) and
+``factored_poles_hz``.  A plant that also has a zero at a factored pole (a cancelled
+unstable or marginal mode) is rejected with :class:`ModelError`; remove the common
+factor.  Choose ``m`` at least the relative degree of ``P``, else ``z^{-m}/P`` is
+improper and the band error grows (0.048 -> 0.055 for a delayed double integrator with a
+600-Hz mode, relative degree 3, at ``m = 2``); relative degree + 1 (``m = 2`` for the
+plain double integrator) costs nothing measurable.  :func:`inverse_report` evaluates
+``M P`` as ``(M / D_u) P_s``.  Note that ``P_s`` of the ZOH double integrator has its
+zero at ``z = -1`` (not inverted): nothing in eq. (7) limits ``|M|`` near Nyquist
+(``|M| = 3.4e8``, 1000 times its in-band peak, for ``k = 1`` at 2.5 kHz); a ``w3`` trades
+that against band error.
+
 Model reduction.  With ``order`` given, square-root balanced truncation of the
 full-order solution (whose basis is input-normal, so only the observability Gramian is
 needed) selects the ``order`` dominant poles.  Plain truncation of ``M`` ignores that
@@ -103,6 +143,7 @@ __all__ = [
     "Weight",
     "DEFAULT_W1",
     "DEFAULT_W2",
+    "default_weights",
     "InverseDesign",
     "design_nominal_inverse",
     "inverse_report",
@@ -212,14 +253,71 @@ class ButterworthWeight:
         return (float(c.min()), float(c.max()))
 
 
-DEFAULT_W1: BandWeight = BandWeight(50.0, 95.0, gain=1.0)
-"""Default model-matching weight: 1 on the 50-95 Hz disturbance band, 0 elsewhere."""
+_HP_CLIP = 0.45
+"""The default high-pass corner is clipped to ``_HP_CLIP * fs`` (below Nyquist)."""
 
-DEFAULT_W2: tuple[ButterworthWeight, ...] = (
-    ButterworthWeight("highpass", 150.0, order=2, gain=0.05),
-    ButterworthWeight("lowpass", 25.0, order=2, gain=0.05),
-)
-"""Default gain-constraint weight on ``M P`` (a column: high-pass row, low-pass row)."""
+_W2_GAIN = 0.05
+"""Gain of both default ``W2`` rows."""
+
+
+def _check_band(band_hz: Any, fs: float) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in band_hz)
+    except (TypeError, ValueError):
+        raise ValueError(f"band_hz must be a pair (f_lo, f_hi) in Hz, got {band_hz!r}") from None
+    if not 0.0 < lo < hi < _HP_CLIP * fs:
+        raise ValueError(f"band_hz = ({lo:g}, {hi:g}) Hz: need 0 < f_lo < f_hi < "
+                         f"{_HP_CLIP:g} fs = {_HP_CLIP * fs:g} Hz")
+    return lo, hi
+
+
+def default_weights(band_hz: tuple[float, float],
+                    fs: float) -> tuple[BandWeight, tuple[ButterworthWeight, ButterworthWeight]]:
+    """Default eq. (7) weights for a disturbance band: the GIPSA weights scaled with it.
+
+    ``W1 = BandWeight(lo, hi)`` (1 on the band, 0 elsewhere) and ``W2`` a column of two
+    rows of gain 0.05: a 2nd-order Butterworth high-pass at ``hi * 150/95`` and a
+    2nd-order low-pass at ``lo * 25/50``.  ``band_hz = (50, 95)`` gives exactly
+    :data:`DEFAULT_W1` and :data:`DEFAULT_W2` (150 Hz and 25 Hz).  The high-pass
+    corner is clipped to ``0.45 fs`` when ``hi * 150/95`` would exceed it (bands with
+    ``hi > 0.285 fs``); the clip always leaves it above ``hi``.
+
+    Parameters
+    ----------
+    band_hz : (float, float)
+        Band edges ``(lo, hi)`` in Hz, ``0 < lo < hi < 0.45 fs``.
+    fs : float
+        Sampling rate in Hz (used for the check and the clip only).
+
+    Returns
+    -------
+    w1 : BandWeight
+    w2 : (ButterworthWeight, ButterworthWeight)
+        High-pass row, low-pass row.
+
+    Raises
+    ------
+    ValueError
+        When ``band_hz`` is not a pair with ``0 < lo < hi < 0.45 fs``.
+    """
+    fs = float(fs)
+    if not fs > 0:
+        raise ValueError(f"fs must be > 0, got {fs}")
+    lo, hi = _check_band(band_hz, fs)
+    # (hi * 150) / 95, not hi * (150 / 95): exactly 150.0 for hi = 95 (same for 25 / 50)
+    f_hp = min(hi * 150.0 / 95.0, _HP_CLIP * fs)
+    f_lp = lo * 25.0 / 50.0
+    return (BandWeight(lo, hi, gain=1.0),
+            (ButterworthWeight("highpass", f_hp, order=2, gain=_W2_GAIN),
+             ButterworthWeight("lowpass", f_lp, order=2, gain=_W2_GAIN)))
+
+
+DEFAULT_W1: BandWeight = default_weights((50.0, 95.0), 800.0)[0]
+"""Default model-matching weight: 1 on the 50-95 Hz GIPSA disturbance band, 0 elsewhere."""
+
+DEFAULT_W2: tuple[ButterworthWeight, ...] = default_weights((50.0, 95.0), 800.0)[1]
+"""Default gain-constraint weight on ``M P`` (a column: high-pass row at 150 Hz, low-pass
+row at 25 Hz, both 2nd-order Butterworth with gain 0.05)."""
 
 WeightArg = Union[Weight, Sequence[Weight], None]
 
@@ -227,6 +325,9 @@ WeightArg = Union[Weight, Sequence[Weight], None]
 def _as_weights(w: WeightArg) -> tuple[Weight, ...]:
     if w is None:
         return ()
+    if isinstance(w, str):
+        raise TypeError(f"weight must be a Weight, a sequence of them, None or 'default', "
+                        f"got {w!r}")
     if hasattr(w, "magnitude"):
         return (w,)  # type: ignore[return-value]
     out = tuple(w)  # type: ignore[arg-type]
@@ -306,6 +407,107 @@ def _clip_radius(poles: ArrayLike, r_max: float) -> ComplexArray:
     r = np.abs(p)
     scale = np.where(r > r_max, r_max / np.where(r > 0, r, 1.0), 1.0)
     return p * scale
+
+
+# ----------------------------------------- poles on or outside the unit circle
+_FACTOR_TOL = 1e-6
+"""Poles of P with ``|p| >= 1 - _FACTOR_TOL`` are factored out of the design (see the
+module docstring); the tolerance is on the modulus, i.e. relative to the unit circle."""
+
+_CLUSTER_TOL = 1e-4
+"""Factored poles closer than this are one multiple pole, replaced by their centroid."""
+
+_CANCEL_TOL = 1e-6
+"""A plant zero within ``_CANCEL_TOL * max(1, |p|)`` of a factored pole ``p`` is a
+pole-zero cancellation on or outside the unit circle (rejected); an inverse zero that
+close to it cancels it in :func:`inverse_report`."""
+
+
+def _cluster_centroids(p: ComplexArray) -> ComplexArray:
+    """Replace each cluster (single linkage, ``_CLUSTER_TOL``) by its centroid, repeated.
+
+    A multiple root comes out of :func:`numpy.roots` split by about ``eps**(1/k)``
+    (``1 +- 2e-8`` for the double integrator's pole at ``z = 1``); the centroid of the
+    cluster is accurate to about ``eps``.  Conjugate symmetry is restored exactly.
+    """
+    p = np.asarray(p, dtype=complex).ravel()
+    n = p.size
+    label = np.arange(n)
+    for i in range(n):  # single linkage by repeated relabelling (n is small)
+        for j in range(i + 1, n):
+            if abs(p[i] - p[j]) <= _CLUSTER_TOL:
+                old, new = max(label[i], label[j]), min(label[i], label[j])
+                label[label == old] = new
+    reals, uppers = [], []
+    for lab in np.unique(label):
+        members = p[label == lab]
+        c = complex(np.mean(members))
+        mirror = label[int(np.argmin(np.abs(p - np.conj(members[0]))))]
+        if mirror == lab:  # a self-conjugate cluster: its centroid is real
+            reals += [c.real] * members.size
+        elif c.imag > 0:
+            uppers += [c] * members.size
+    up = np.array(uppers, dtype=complex)
+    out = np.r_[np.array(reals, dtype=float).astype(complex), up, up.conj()]
+    if out.size != n:
+        raise ModelError("plant poles on or outside the unit circle are not closed under "
+                         "conjugation")
+    return out[np.lexsort((out.imag, np.abs(np.angle(out)), -np.abs(out)))]
+
+
+def _factor_plant(zp: ComplexArray, pp: ComplexArray,
+                  fs: float) -> tuple[ComplexArray, ComplexArray]:
+    """Split the poles of ``P`` for the design of ``P_s = P D_u``.
+
+    Returns ``(ps, pu)``: the poles of ``P_s`` (the plant's poles with
+    ``|p| < 1 - _FACTOR_TOL``, plus one pole at the origin per factored pole, since
+    ``D_u(z^-1) = prod(1 - p_i z^-1) = prod(z - p_i) / z^len(pu)``) and the factored
+    poles ``pu`` (cluster centroids).  The factored poles are removed from the list,
+    never divided out numerically.  Raises :class:`ModelError` when a factored pole is
+    also a zero of ``P`` (a hidden unstable mode that ``M`` could not cancel).
+    """
+    unstable = np.abs(pp) >= 1.0 - _FACTOR_TOL
+    pu = _cluster_centroids(pp[unstable])
+    for p in pu:
+        if zp.size and np.min(np.abs(zp - p)) <= _CANCEL_TOL * max(1.0, abs(p)):
+            raise ModelError(
+                f"plant has a zero and a pole both at z = {p:.6g} "
+                f"({abs(np.angle(p)) * fs / (2 * np.pi):.6g} Hz, |z| = {abs(p):.6g}): remove "
+                f"the common factor from b and a (a cancelled pole on or outside the unit "
+                f"circle cannot be inverted)")
+    ps = np.r_[pp[~unstable], np.zeros(pu.size, complex)]
+    return ps, pu
+
+
+def _fir_state_space(pu: ComplexArray) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    """``(A, b, c, d)`` of ``D_u(z^-1) = prod(1 - p z^-1)`` as a cascade of FIR sections.
+
+    One section per real pole, ``1 - p z^-1``, and per conjugate pair,
+    ``1 - 2 Re(p) z^-1 + |p|^2 z^-2``: no polynomial of higher degree is expanded.
+    """
+    reals, upper = _split_poles(pu)
+    sections = []
+    for p in reals:
+        sections.append((np.zeros((1, 1)), np.array([1.0]), np.array([-float(p)]), 1.0))
+    for p in upper:
+        sections.append((np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([1.0, 0.0]),
+                         np.array([-2.0 * p.real, abs(p) ** 2]), 1.0))
+    ss = (np.zeros((0, 0)), np.zeros(0), np.zeros(0), 1.0)
+    for sec in sections:
+        ss = _series(ss, sec)
+    return ss
+
+
+def _series(first: tuple, second: tuple) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    """SISO series connection ``u -> first -> second`` of ``(A, b, c, d)`` (1-D b, c)."""
+    a1, b1, c1, d1 = first
+    a2, b2, c2, d2 = second
+    n1, n2 = a1.shape[0], a2.shape[0]
+    a = np.zeros((n1 + n2, n1 + n2))
+    a[:n1, :n1] = a1
+    a[n1:, :n1] = np.outer(b2, c1)
+    a[n1:, n1:] = a2
+    return (a, np.r_[b1, b2 * d1], np.r_[d2 * c1, c2], float(d2 * d1))
 
 
 # --------------------------------------------------------------- orthonormal basis
@@ -459,8 +661,19 @@ def _bt_poles(a: FloatArray, b: FloatArray, c: FloatArray,
 
 
 def _transmission_zeros(a: FloatArray, b: FloatArray, c: FloatArray, d: float) -> ComplexArray:
-    """Finite transmission zeros of a SISO ``(a, b, c, d)`` (generalised eigenvalues)."""
+    """Finite transmission zeros of a SISO ``(a, b, c, d)`` (generalised eigenvalues).
+
+    The zeros do not depend on the scale of ``(c, d)``; when its norm is far from that
+    of the (orthogonal-like) basis ``a`` -- outside ``[2^-6, 2^6]``, e.g. ``1e7`` for the
+    inverse of a double integrator at 2.5 kHz -- it is rescaled by an exact power of two
+    first, which brings the pencil's backward error from ~1e-7 to ~1e-14 relative.
+    """
     n = a.shape[0]
+    cd_norm = float(np.linalg.norm(np.r_[c, d]))
+    if cd_norm > 0:
+        k = int(np.round(np.log2(cd_norm)))
+        if abs(k) > 6:
+            c, d = np.ldexp(c, -k), float(np.ldexp(d, -k))
     sysm = np.block([[a, b[:, None]], [c[None, :], np.array([[d]])]])
     emat = np.zeros((n + 1, n + 1))
     emat[:n, :n] = np.eye(n)
@@ -612,11 +825,12 @@ def design_nominal_inverse(
     a: ArrayLike,
     fs: float,
     m: int = 2,
-    w1: WeightArg = DEFAULT_W1,
-    w2: WeightArg = DEFAULT_W2,
+    w1: WeightArg | Literal["default"] = "default",
+    w2: WeightArg | Literal["default"] = "default",
     order: int | None = None,
     method: Literal["lp", "lawson"] = "lp",
     *,
+    band_hz: tuple[float, float] | None = None,
     w3: WeightArg = None,
     r_max: float = 0.995,
     n_fir: int = 24,
@@ -630,28 +844,44 @@ def design_nominal_inverse(
     Solves ``min over stable M of max_f max(|W1 (M P - z^-m)|, |W2_i M P|, |W3_i M|)``
     (``method="lp"``) or of the stacked 2-norm of those rows (``method="lawson"``) over
     ``M`` in the span of a fixed orthonormal basis with poles ``|p| <= r_max`` (see the
-    module docstring for the route and its justification).
+    module docstring for the route and its justification).  Poles of ``P`` on or
+    outside the unit circle (``|p| >= 1 - 1e-6``) are factored out first:
+    ``M = M_s D_u`` with ``D_u(z^-1) = prod(1 - p_i z^-1)`` and ``M_s`` designed for the
+    stable ``P_s = P D_u``, so that ``M P = M_s P_s`` exactly and ``M`` has a zero at
+    each such pole (module docstring, "Plants with poles on or outside the unit circle").
 
     Parameters
     ----------
     b, a : array_like
-        Plant ``P = B(z^-1)/A(z^-1)``, ascending powers of ``z^-1``; must be stable.
+        Plant ``P = B(z^-1)/A(z^-1)``, ascending powers of ``z^-1``.  Poles anywhere
+        (stable, marginal, unstable) are accepted.
     fs : float
         Sampling rate in Hz.
     m : int
-        Delay to match: ``M P ~ z^-m`` where ``W1`` is large.
-    w1 : Weight or sequence of Weight
-        Model-matching weight(s) on ``M P - z^-m`` (default :data:`DEFAULT_W1`).
-    w2 : Weight or sequence of Weight
-        Gain-constraint weight(s) on ``M P`` (default :data:`DEFAULT_W2`).
+        Delay to match: ``M P ~ z^-m`` where ``W1`` is large.  With factored poles a
+        sensible choice is the relative degree of ``P`` plus one (2 for the ZOH double
+        integrator ``z^-1 (1 + z^-1) / (1 - z^-1)^2``).
+    w1 : Weight, sequence of Weight or "default"
+        Model-matching weight(s) on ``M P - z^-m``.  "default": the ``W1`` of
+        :func:`default_weights` for ``band_hz`` when it is given, else :data:`DEFAULT_W1`.
+    w2 : Weight, sequence of Weight, None or "default"
+        Gain-constraint weight(s) on ``M P``.  "default": the ``W2`` of
+        :func:`default_weights` for ``band_hz`` when it is given, else
+        :data:`DEFAULT_W2`; None: no gain constraint.
     order : int, optional
         Number of poles of the returned ``M``.  None keeps the full-order solution
-        (``n_fir`` plus the plant-derived poles).  A smaller value triggers balanced
-        truncation (pole selection) and an LP re-fit of the numerator.
+        (``n_fir`` plus the plant-derived poles, plus one pole at the origin per factored
+        plant pole).  A smaller value triggers balanced truncation (pole selection) of
+        ``M_s`` to ``order - n_factored`` poles and an LP re-fit of the numerator.
     method : {"lp", "lawson"}
         Minimax solver.
+    band_hz : (float, float), optional
+        Disturbance band in Hz, ``0 < lo < hi < 0.45 fs``; sets the weights not passed
+        explicitly (``w1``/``w2`` left at "default") to :func:`default_weights`
+        ``(band_hz, fs)``.  ``band_hz=(50, 95)`` gives exactly the default design.
     w3 : Weight or sequence of Weight, optional
-        Extra weight(s) bounding ``|M|`` itself (not part of eq. 7).
+        Extra weight(s) bounding ``|M|`` itself (not part of eq. 7; with factored poles
+        it bounds the full ``M = M_s D_u``).
     r_max : float
         Largest pole modulus allowed (stability margin ``1 - r_max``).
     n_fir : int
@@ -669,8 +899,17 @@ def design_nominal_inverse(
     Returns
     -------
     InverseDesign
-        The inverse, with ``info`` holding the objective, the full order, the Hankel
-        singular values (when reduced) and the compute time.
+        The inverse ``M`` (zeros, poles, gain, sos and state space all of the full
+        ``M``), with ``info`` holding the objective, the full order, the Hankel singular
+        values (when reduced), the factored plant poles and the compute time.
+
+    Raises
+    ------
+    ModelError
+        The plant is identically zero or non-finite, or has a zero at one of its poles
+        on or outside the unit circle, or the LP fails.
+    ValueError
+        An invalid argument (``band_hz``, ``order``, ``r_max``, ...).
     """
     t_start = time.perf_counter()
     fs = float(fs)
@@ -687,6 +926,16 @@ def design_nominal_inverse(
         raise ValueError(f"order must be >= 1, got {order}")
     if int(n_fir) < 0 or int(polygon_sides) < 4:
         raise ValueError("need n_fir >= 0 and polygon_sides >= 4")
+    if band_hz is not None:
+        band_w1, band_w2 = default_weights(band_hz, fs)
+        band_hz = (band_w1.f_lo, band_w1.f_hi)
+    else:
+        band_w1, band_w2 = DEFAULT_W1, DEFAULT_W2
+    source = "band_hz" if band_hz is not None else "default"
+    w1_dflt, w2_dflt = (isinstance(w, str) and w == "default" for w in (w1, w2))
+    weights_source = {"w1": source if w1_dflt else "explicit",
+                      "w2": source if w2_dflt else "explicit"}
+    w1, w2 = (band_w1 if w1_dflt else w1), (band_w2 if w2_dflt else w2)
     w1s, w2s, w3s = _as_weights(w1), _as_weights(w2), _as_weights(w3)
     if not w1s:
         raise ValueError("w1 must contain at least one weight")
@@ -697,13 +946,18 @@ def design_nominal_inverse(
         edges = [w.dense_region()[1] for w in w1s if hasattr(w, "dense_region")]
         pole_fmax = 2.0 * max(edges) if edges else None
     zp, pp, kp = zpk_from_tf(b, a)
-    if pp.size and np.max(np.abs(pp)) >= 1.0:
-        raise ModelError(f"plant is not stable (max |pole| = {np.max(np.abs(pp)):.6g})")
+    # P_s = P D_u: the poles with |p| >= 1 - tol are dropped (exact cancellation)
+    ps, pu = _factor_plant(zp, pp, fs)
+    n_u = int(pu.size)
+    if order is not None and int(order) <= n_u:
+        raise ValueError(f"order = {order} must exceed the {n_u} poles at the origin that "
+                         f"M gets from the factored plant poles")
 
     feats = [np.abs(np.angle(v)) * fs / (2 * np.pi) for v in np.r_[zp, pp] if abs(v) > 0.9]
     f = (np.unique(np.asarray(grid_hz, dtype=float)) if grid_hz is not None
          else _design_grid(fs, w1s, feats))
-    pf = zpk_freq_response(zp, pp, kp, f, fs)
+    pf = zpk_freq_response(zp, ps, kp, f, fs)  # P_s: finite on the whole unit circle
+    du = zpk_freq_response(pu, np.zeros(n_u, complex), 1.0, f, fs) if n_u else None
     target = np.exp(-2j * np.pi * f * m / fs)
     rows = ([(w.magnitude(f, fs), "E") for w in w1s] + [(w.magnitude(f, fs), "MP") for w in w2s]
             + [(w.magnitude(f, fs), "M") for w in w3s])
@@ -714,7 +968,10 @@ def design_nominal_inverse(
         blocks, consts, masks = [], [], []
         for mag, kind in rows:
             mask = mag > 1e-9 * max(float(mag.max()), 1e-300)
-            reg = phi_m if kind == "M" else phi_m * pf[:, None]
+            if kind == "M":
+                reg = phi_m if du is None else phi_m * du[:, None]
+            else:
+                reg = phi_m * pf[:, None]
             blocks.append(reg[mask] * mag[mask, None])
             consts.append((target * mag)[mask] if kind == "E"
                           else np.zeros(int(mask.sum()), complex))
@@ -729,16 +986,22 @@ def design_nominal_inverse(
                    np.zeros(int(n_fir), complex),
                    _clip_radius(np.asarray(extra_poles, dtype=complex), r_max)]
     basis, theta, obj = solve(poles0)
-    info: dict[str, Any] = {"method": method, "full_order": basis.n, "objective_full": obj,
+    info: dict[str, Any] = {"method": method, "full_order": basis.n + n_u,
+                            "objective_full": obj,
                             "r_max": r_max, "n_fir": int(n_fir), "pole_fmax": pole_fmax,
-                            "grid_points": int(f.size), "polygon_sides": int(polygon_sides)}
-    info["reduced"] = order is not None and int(order) < basis.n
+                            "grid_points": int(f.size), "polygon_sides": int(polygon_sides),
+                            "band_hz": band_hz, "weights_source": weights_source,
+                            "n_factored_poles": n_u, "factored_poles": pu.copy(),
+                            "factored_poles_hz": np.abs(np.angle(pu)) * fs / (2 * np.pi),
+                            "factor_tol": _FACTOR_TOL}
+    order_s = None if order is None else int(order) - n_u
+    info["reduced"] = order_s is not None and order_s < basis.n
     if info["reduced"]:
         a_full, b_full = basis.state_space()
-        poles_r, hsv = _bt_poles(a_full, b_full, theta[:-1], int(order))
+        poles_r, hsv = _bt_poles(a_full, b_full, theta[:-1], order_s)
         poles_r = _clip_radius(poles_r, r_max)
         info["hsv"] = hsv
-        info["bt_error_bound"] = float(2.0 * hsv[int(order):].sum())
+        info["bt_error_bound"] = float(2.0 * hsv[order_s:].sum())
         basis, theta, obj = solve(poles_r)
     a_m, b_m = basis.state_space()
     c_m, d_m = theta[:-1], float(theta[-1])
@@ -754,9 +1017,18 @@ def design_nominal_inverse(
     h_check = zpk_freq_response(zeros, poles, gain, fk, fs)
     info["zpk_rel_mismatch"] = float(np.max(np.abs(h_check - h_ss)) / np.max(np.abs(h_ss)))
     info["objective"] = obj
+    ss = (a_m, b_m, c_m, d_m)
+    if n_u:
+        # M = M_s D_u: zeros at the factored poles, as many poles at the origin (same
+        # gain); the realisation is D_u's FIR sections followed by M_s's basis.
+        info["order_s"] = basis.n
+        zeros = np.r_[zeros, pu]
+        poles = np.r_[poles, np.zeros(n_u, complex)]
+        ss = _series(_fir_state_space(pu), ss)
     info["compute_time_s"] = time.perf_counter() - t_start
     sos = signal.zpk2sos(zeros, poles, gain)
     weights = {"w1": w1s, "w2": w2s, "w3": w3s}
+    a_m, b_m, c_m, d_m = ss
     return InverseDesign(zeros=zeros, poles=poles, gain=gain, sos=sos, m=m, fs=fs,
                          weights=weights,
                          state_space=(a_m, b_m[:, None], c_m[None, :], np.array([[d_m]])),
@@ -802,26 +1074,63 @@ def inverse_report(design: InverseDesign, b: ArrayLike, a: ArrayLike, fs: float,
         ``max_err_band`` and ``max_err_inner`` (max ``|M P - z^-m|``), their frequencies
         (``*_hz``), ``peak_gain_M_db`` / ``peak_gain_M_hz`` (over ``[0, fs/2]``),
         ``peak_MP`` / ``peak_MP_hz``, ``max_pole_modulus``, ``stable``, ``order``,
-        ``m``, ``band``, ``inner_band`` and ``label``.
+        ``m``, ``band``, ``inner_band``, ``label``, ``plant_factored_poles`` (plant
+        poles with ``|p| >= 1 - 1e-6``) and ``uncancelled_plant_poles`` (those of them
+        without a zero of ``M`` within ``1e-6``).
+
+    Notes
+    -----
+    ``M P`` is evaluated as ``(M / D_u) P_s`` in zpk form, each plant pole on or
+    outside the unit circle cancelled against a zero of ``M`` at the same place (the
+    designed inverse has one), so it is finite at the pole frequencies (DC for an
+    integrator).  An uncancelled pole on the unit circle makes ``M P`` infinite there:
+    the corresponding figures are then ``inf`` (never NaN).
     """
     fs = float(fs)
     if abs(fs - design.fs) > 1e-9 * fs:
         raise ValueError(f"fs = {fs} differs from the design's fs = {design.fs}")
     zp, pp, kp = zpk_from_tf(b, a)
     m = design.m
+    # M P = (M / D_u) P_s: each plant pole on or outside the unit circle is cancelled
+    # against the nearest zero of M (the designed M has a zero there); the uncancelled
+    # ones stay poles of M P (|M P| = inf exactly at their frequency).
+    ps, pu = _factor_plant(zp, pp, fs)
+    mz = np.asarray(design.zeros, dtype=complex).ravel()
+    keep = np.ones(mz.size, dtype=bool)
+    left = []
+    for p in pu:
+        d = np.where(keep, np.abs(mz - p), np.inf)
+        i = int(np.argmin(d)) if d.size else -1
+        if i >= 0 and d[i] <= _CANCEL_TOL * max(1.0, abs(p)):
+            keep[i] = False
+        else:
+            left.append(p)
+    m_zeros = mz[keep] if pu.size else design.zeros
+    p_zeros = np.r_[zp, np.zeros(pu.size, complex)] if pu.size else zp
+    p_poles = np.r_[ps, np.array(left, dtype=complex)] if pu.size else pp
+
+    def mp_resp(f: FloatArray) -> ComplexArray:
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return (zpk_freq_response(m_zeros, design.poles, design.gain, f, design.fs)
+                    * zpk_freq_response(p_zeros, p_poles, kp, f, fs))
+
+    def _inf_for_nan(x: FloatArray) -> FloatArray:
+        return np.where(np.isnan(x), np.inf, x)
 
     def err(f: FloatArray) -> FloatArray:
-        h = design.freq_response(f) * zpk_freq_response(zp, pp, kp, f, fs)
-        return np.abs(h - np.exp(-2j * np.pi * np.asarray(f) * m / fs))
+        h = mp_resp(f)
+        return _inf_for_nan(np.abs(h - np.exp(-2j * np.pi * np.asarray(f) * m / fs)))
 
     def mag_m(f: FloatArray) -> FloatArray:
         return np.abs(design.freq_response(f))
 
     def mag_mp(f: FloatArray) -> FloatArray:
-        return np.abs(design.freq_response(f) * zpk_freq_response(zp, pp, kp, f, fs))
+        return _inf_for_nan(np.abs(mp_resp(f)))
 
     out: dict[str, Any] = {"label": design.label, "order": design.order, "m": m,
-                           "band": tuple(band), "inner_band": tuple(inner_band)}
+                           "band": tuple(band), "inner_band": tuple(inner_band),
+                           "plant_factored_poles": int(pu.size),
+                           "uncancelled_plant_poles": len(left)}
     for key, (lo, hi) in (("band", band), ("inner", inner_band)):
         g = np.linspace(lo, hi, int(round((hi - lo) / 0.01)) + 1)
         v, fv = _refined_max(err, g, lo, hi)
