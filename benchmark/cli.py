@@ -190,7 +190,7 @@ def _cmd_inverse(args) -> int:
     if g is None:
         raise ConfigError(f"plant {plant.name}", "nominal model", "a nominal model to invert (the plant gives none)")
     print(f"plant {plant.name} (model: {plant.model_source}); M G ~ z^-{args.m}")
-    designs = [design_nominal_inverse(g.b, g.a, plant.fs, m=args.m, order=args.order)]
+    designs = [design_nominal_inverse(g.b, g.a, plant.fs, m=args.m, order=args.order, band_hz=plant.band_hz)]
     published = Path(args.published) if args.published else None
     if published is None and args.plant_data:
         published = Path(args.plant_data) / "hinf_inv_landau_coef.mat"
@@ -198,8 +198,10 @@ def _cmd_inverse(args) -> int:
         designs.append(InverseDesign.from_tf(load_mat_vector(published, "numINVP"),
                                              load_mat_vector(published, "denINVP"), plant.fs, args.m,
                                              label=f"published ({published.name})"))
+    lo, hi = plant.band_hz
+    inner = (lo + (hi - lo) / 9, hi - (hi - lo) / 9)   # the band's middle 7/9: 55-90 Hz on 50-95 Hz
     for design in designs:
-        print(format_report(inverse_report(design, g.b, g.a, plant.fs)))
+        print(format_report(inverse_report(design, g.b, g.a, plant.fs, band=plant.band_hz, inner_band=inner)))
     return 0
 
 
