@@ -176,6 +176,29 @@ def _cmd_check(args) -> int:
     return EXIT_VIOLATIONS if bad else 0
 
 
+def _cmd_describe(args) -> int:
+    from .loop_analysis import loop_margins
+    from .registry import load_plant
+
+    plant = load_plant(args.plant, args.plant_data, own_model=args.own_model)
+    print(f"plant {plant.name}: {plant.description}")
+    for key, value in plant.describe().items():
+        if key != "plant":
+            print(f"  {key:22s} {value}")
+    if plant.controller.is_zero:
+        print("  baseline loop          none (C = 0): the open loop is the plant itself")
+        return 0
+    m = loop_margins(plant.secondary, plant.controller)
+    print(f"  crossover              {m.crossover_hz:.4g} Hz")
+    print(f"  phase margin           {m.phase_margin_deg:.1f} deg")
+    gm = "inf (the phase never reaches -180 deg)" if math.isinf(m.gain_margin_db) else \
+        f"{m.gain_margin_db:.1f} dB at {m.gain_margin_hz:.4g} Hz"
+    print(f"  gain margin            {gm}")
+    print(f"  sensitivity peak       {m.sensitivity_peak_db:.2f} dB at {m.sensitivity_peak_hz:.4g} Hz")
+    print(f"  complementary peak     {m.complementary_peak_db:.2f} dB")
+    return 0
+
+
 def _cmd_inverse(args) -> int:
     from .config import load_mat_vector
     from .inverse import InverseDesign, design_nominal_inverse, format_report, inverse_report
@@ -252,6 +275,10 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("suite", nargs="+", help="suite names or suite files (as for run)")
     check.add_argument("--results", default="results", metavar="DIR")
     check.add_argument("--thresholds", metavar="FILE")
+    desc = sub.add_parser("describe", help="a plant's declarations and its baseline loop's margins")
+    desc.add_argument("plant", nargs="?", default="gipsa-active-suspension")
+    desc.add_argument("--plant-data", metavar="DIR", help="folder of the official model files")
+    desc.add_argument("--own-model", action="store_true")
     inv = sub.add_parser("inverse", help="design the nominal inverse and report it (against a published one)")
     inv.add_argument("--plant", default="gipsa-active-suspension")
     inv.add_argument("--plant-data", metavar="DIR", help="official files (and hinf_inv_landau_coef.mat)")
@@ -269,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         commands = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check, "inverse": _cmd_inverse,
-                    "bias": _cmd_bias}
+                    "bias": _cmd_bias, "describe": _cmd_describe}
         return commands[args.command](args)
     except BenchmarkError as exc:
         print(f"error: {exc}", file=sys.stderr)
