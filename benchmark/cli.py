@@ -81,6 +81,8 @@ def typed_params(name: str, params: dict) -> dict:
 def _cmd_list(args) -> int:
     from .registry import algorithm_class, algorithm_names, plant_names, suite_names
 
+    if args.params:
+        return _list_params(args.params)
     print("algorithms:")
     for name in algorithm_names():
         cls = algorithm_class(name)
@@ -100,6 +102,23 @@ def _cmd_list(args) -> int:
     print("suites:")
     for name in suite_names():
         print(f"  {name}")
+    return 0
+
+
+def _list_params(name: str) -> int:
+    """Every parameter of one algorithm: default, unit, accepted range, meaning."""
+    from .registry import algorithm_class
+
+    cls = algorithm_class(name)
+    print(f"{name}: {cls.summary}")
+    rows = [("parameter", "default", "unit", "range", "meaning")]
+    for key, default in cls.defaults.items():
+        spec = cls.parameter_docs.get(key)
+        rows.append((key, repr(default), spec.unit if spec else "", spec.range_text() if spec else "?",
+                     spec.doc if spec else "(undocumented)"))
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    for r in rows:
+        print("  " + "  ".join(r[i].ljust(widths[i]) for i in range(4)) + "  " + r[4])
     return 0
 
 
@@ -252,7 +271,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m benchmark``."""
     parser = _Parser(prog="python -m benchmark", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    sub.add_parser("list", help="list algorithms, plants and suites")
+    lst = sub.add_parser("list", help="list algorithms, plants and suites")
+    lst.add_argument("--params", metavar="ALGORITHM", help="every parameter of ALGORITHM: default, unit, range, meaning")
     run = sub.add_parser("run", help="run a suite and write its result tables")
     run.add_argument("suite")
     run.add_argument("--algorithm", action="append", metavar="NAME", help="repeatable; default: all")

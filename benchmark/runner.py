@@ -292,6 +292,29 @@ def _reusable(row_path: Path, trace_path: Path, key: str, config: RunConfig) -> 
         return None
 
 
+def check_buildable(instances: dict, plant: Plant, test: TestSpec | None) -> None:
+    """Build every algorithm once on the plant before the sweep: a setting it cannot be built
+    with (a missing inverse file, a filter band beyond Nyquist ...) is one refusal, not an
+    error row per test. An algorithm that needs a nominal model the plant does not give is
+    left to its error rows."""
+    if test is None:
+        return
+    n = int(round(test.duration * plant.fs))
+    for label, algorithm in instances.items():
+        if algorithm.requires_nominal and plant.nominal is None:
+            continue
+        ctx = plant.loop_context(n, 0, log_interval=int(algorithm.params.get("log_interval", 1)))
+        try:
+            algorithm.reset(ctx)
+        except BenchmarkError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - an algorithm's own failure to build, reported as one line
+            text = str(exc).splitlines()[0] if str(exc) else ""
+            raise ConfigError(f"algorithm {label}", "parameters",
+                              f"settings it can be built with on plant {plant.name} ({type(exc).__name__}: "
+                              f"{text})") from None
+
+
 def check_algorithm_defaults(suite: Suite) -> None:
     """Refuse a suite default (``[algorithm_defaults]``) that no registered algorithm has."""
     known = set()
@@ -357,6 +380,7 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
         twice = next(lbl for lbl in labels if labels.count(lbl) > 1)
         raise ConfigError("algorithms", twice, "each algorithm (with its parameters) once")
     instances = {c.label: make_algorithm(c.name, **effective_params(suite, c)) for c in choices}  # fail early
+    check_buildable(instances, plant, selected[0] if selected else None)
     plant_key = _plant_fingerprint(plant)
     folder = results_folder(out, suite)
     previous = _previous_spec(folder)

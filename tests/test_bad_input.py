@@ -15,12 +15,12 @@ import pandas as pd
 import pytest
 import scipy.io
 
-from benchmark.algorithms.base import Algorithm
+from benchmark.algorithms.base import Algorithm, Param
 from benchmark.config import load_mat_vector
 from benchmark.errors import ConfigError, UnknownNameError
 from benchmark.registry import _ALGORITHMS, load_plant, register_algorithm
 from benchmark.results import atomic_write_text
-from benchmark.runner import RunConfig, run_suite
+from benchmark.runner import AlgorithmChoice, RunConfig, run_suite
 from benchmark.scenarios import Suite, load_suite
 
 from helpers import short_suite
@@ -280,3 +280,51 @@ def test_check_accepts_a_suite_path(tmp_path):
     rules.write_text('[[rule]]\nsuite = "level1"\nalgorithm = "baseline"\nmetric = "ga_db"\nmin = -1e-9\nmax = 1e-9\n')
     ok = cli("check", str(REPO / "scenarios" / "level1.toml"), "--results", str(tmp_path), "--thresholds", str(rules))
     assert ok.returncode == 0 and "level1: ok" in ok.stdout, ok.stdout + ok.stderr
+
+
+# --------------------------------------------------------------------------- parameter ranges
+class _Ranged(Algorithm):
+    name = "test-ranged"
+    summary = "tests only"
+    defaults = {"m": 2, "df_hz": 0.5, "paa": "rls", "init_hz": ()}
+    parameter_docs = {
+        "m": Param("delay compensated", "samples", 1, 8),
+        "df_hz": Param("table step", "Hz", 0.05, 5.0),
+        "paa": Param("adaptation", choices=("rls", "oe")),
+        "init_hz": Param("initial tones", "Hz", 0.0, None, open_low=True),
+    }
+
+    def reset(self, context):
+        pass
+
+    def step(self, k, y, u_prev):
+        return 0.0
+
+
+@pytest.mark.parametrize("params, message", [
+    ({"m": 1000000}, r"algorithm test-ranged: field 'm': in \[1, 8\] samples, got 1000000"),
+    ({"df_hz": 1e-6}, r"field 'df_hz': in \[0.05, 5\] Hz, got 1e-06"),
+    ({"paa": "lms"}, r"field 'paa': one of rls, oe, got 'lms'"),
+    ({"init_hz": (50.0, -3.0)}, r"field 'init_hz': in \(0, inf\) Hz, got \(50.0, -3.0\)"),
+    ({"log_interval": 0}, r"field 'log_interval': in \[1, 1e\+09\] samples, got 0"),
+])
+def test_out_of_range_parameters_are_refused_up_front(params, message):
+    with pytest.raises(ConfigError, match=message):
+        _Ranged(**params)
+    assert _Ranged(m=8, df_hz=5.0, paa="oe", init_hz=(1.0,)).params["m"] == 8
+
+
+def test_list_params_prints_meaning_unit_range():
+    r = cli("list", "--params", "baseline")
+    assert r.returncode == 0
+    line = next(l for l in r.stdout.splitlines() if l.strip().startswith("log_interval"))
+    assert "samples" in line and "[1, 1e+09]" in line and "logged diagnostics" in line
+
+
+def test_unbuildable_settings_are_one_refusal(tmp_path, plant, saturating):
+    with pytest.raises(ConfigError, match=r"algorithm test-saturating\[fail=True\]: field 'parameters': settings it "
+                                          r"can be built with on plant gipsa-active-suspension \(RuntimeError: "
+                                          r"cannot start\)"):
+        run_suite(short_suite(), [AlgorithmChoice("test-saturating", {"fail": True})], plant=plant, out=tmp_path,
+                  progress=None)
+    assert not (tmp_path / "short" / "runs").exists()

@@ -29,11 +29,67 @@ import numpy as np
 from ..errors import ConfigError, UnknownNameError
 from ..lti import DiscreteTF
 
-__all__ = ["LoopContext", "Algorithm", "KernelAlgorithm", "coerce_param", "parameter_label",
-           "COMMON_DEFAULTS"]
+__all__ = ["LoopContext", "Algorithm", "KernelAlgorithm", "Param", "coerce_param", "parameter_label",
+           "COMMON_DEFAULTS", "COMMON_DOCS"]
+
+
+@dataclass(frozen=True)
+class Param:
+    """What a parameter means, its unit and its accepted range (the default is in ``defaults``).
+
+    Parameters
+    ----------
+    doc : str
+        Meaning, one line.
+    unit : str
+        Unit (``Hz``, ``s``, ``samples``; empty for a pure number).
+    low, high : float, optional
+        Accepted range (each bound inclusive unless ``open_low`` / ``open_high``); for a tuple
+        value it applies to every element.
+    choices : tuple of str
+        Accepted values of a string parameter.
+    """
+
+    doc: str
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    open_low: bool = False
+    open_high: bool = False
+    choices: tuple[str, ...] = ()
+
+    def range_text(self) -> str:
+        """The accepted values as text, e.g. ``(0, 1)``, ``[1, 8]``, ``rls | oe``."""
+        if self.choices:
+            return " | ".join(self.choices)
+        if self.low is None and self.high is None:
+            return "any"
+        lo = "-inf" if self.low is None else f"{self.low:g}"
+        hi = "inf" if self.high is None else f"{self.high:g}"
+        return f"{'(' if self.open_low or self.low is None else '['}{lo}, {hi}{')' if self.open_high or self.high is None else ']'}"
+
+    def violation(self, value: Any) -> str | None:
+        """Why ``value`` is out of range, or None."""
+        if self.choices:
+            return None if value in self.choices else f"one of {', '.join(self.choices)}, got {value!r}"
+        if isinstance(value, (bool, str)):
+            return None
+        values = value if isinstance(value, tuple) else (value,)
+        for v in values:
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                bad = ((self.low is not None and (v < self.low or (self.open_low and v == self.low)))
+                       or (self.high is not None and (v > self.high or (self.open_high and v == self.high))))
+                if bad:
+                    unit = f" {self.unit}" if self.unit else ""
+                    return f"in {self.range_text()}{unit}, got {value!r}"
+        return None
+
 
 COMMON_DEFAULTS: dict[str, Any] = {"log_interval": 1}
 """Parameters every algorithm has: ``log_interval``, samples between logged diagnostics."""
+COMMON_DOCS: dict[str, Param] = {
+    "log_interval": Param("samples between two logged diagnostics (1: every sample)", "samples", 1, 10**9),
+}
 
 
 @dataclass(frozen=True)
@@ -144,6 +200,10 @@ class Algorithm(abc.ABC):
     name: ClassVar[str] = ""
     summary: ClassVar[str] = ""
     defaults: ClassVar[Mapping[str, Any]] = {}
+    parameter_docs: ClassVar[Mapping[str, Param]] = {}
+    """Meaning, unit and range of every parameter (merged along the class hierarchy); the
+    base class refuses out-of-range values before any run, and ``python -m benchmark list
+    --params NAME`` prints them."""
     requires_nominal: ClassVar[bool] = False
     """Whether the algorithm needs the plant's nominal model (``LoopContext.nominal``)."""
 
@@ -151,6 +211,10 @@ class Algorithm(abc.ABC):
         super().__init_subclass__(**kwargs)
         # every algorithm has the common parameters (after its own, same defaults)
         cls.defaults = {**cls.defaults, **{k: v for k, v in COMMON_DEFAULTS.items() if k not in cls.defaults}}
+        docs: dict[str, Param] = {}
+        for klass in reversed(cls.__mro__):
+            docs.update(klass.__dict__.get("parameter_docs", {}))
+        cls.parameter_docs = {**COMMON_DOCS, **docs}
 
     def __init__(self, **params: Any):
         unknown = set(params) - set(self.defaults)
@@ -176,10 +240,13 @@ class Algorithm(abc.ABC):
         return {}
 
     def validate(self) -> None:
-        """Check parameter values (override to add range checks, calling this); raise ConfigError."""
-        if self.params.get("log_interval", 1) < 1:
-            raise ConfigError(f"algorithm {self.name}", "log_interval",
-                              f"at least 1 sample, got {self.params['log_interval']}")
+        """Check every parameter against its documented range (override to add cross checks, calling
+        this); raise ConfigError."""
+        for key, value in self.params.items():
+            spec = self.parameter_docs.get(key)
+            problem = spec.violation(value) if spec is not None else None
+            if problem:
+                raise ConfigError(f"algorithm {self.name}", key, problem)
 
     @property
     def overrides(self) -> dict[str, Any]:
