@@ -50,6 +50,19 @@ Conventions
   by expanding the product, and ``freq_response_blocks`` evaluates a cascade
   as the product of the blocks' responses.
 
+* One implementation.  The coefficients of every design come from the
+  compiled routines of this module (:func:`q_coefficients`: :func:`tone_poly`,
+  :func:`multi_q_numerators`, :func:`diophantine_numerator`), which are also
+  what the adaptive observer's kernel
+  (:mod:`benchmark.algorithms._anbdo_kernels`) runs at every Q update; the
+  design functions only factor (``*_blocks``) or expand what they return.
+  :func:`q_cascade` gives the Q filter in the observer's own cascade form
+  (one FIR numerator per block over the per-tone sections) and
+  :func:`q_cascade_response` its frequency response.
+* Per-tone damping.  The multi-Q and direct-Q designs also accept one
+  ``alpha_i`` per tone: ``A(alpha z^-1)`` becomes
+  ``A_Q = prod(1 - 2 alpha_i cos(omega_i) z^-1 + alpha_i^2 z^-2)``.
+
 All validation errors are ``ValueError`` with a one-line message naming the
 offending argument.
 """
@@ -58,6 +71,7 @@ from __future__ import annotations
 import numbers
 from typing import Literal, Sequence
 
+import numba
 import numpy as np
 from numpy.polynomial import chebyshev as _cheb
 from numpy.typing import ArrayLike, NDArray
@@ -101,6 +115,16 @@ __all__ = [
     "q_sos_from_params",
     "notch_band",
     "peak_amplification",
+    "DESIGN_CODES",
+    "tone_poly",
+    "damped_tone_poly",
+    "q_coefficients",
+    "multi_q_numerators",
+    "diophantine_numerator",
+    "q_work_size",
+    "q_k_slice",
+    "q_cascade",
+    "q_cascade_response",
 ]
 
 
@@ -133,6 +157,21 @@ def _check_alpha(alpha: float) -> float:
     if not (0.0 < a < 1.0):
         raise ValueError(f"alpha must be in the open interval (0, 1), got {a!r}")
     return a
+
+
+def _check_tone_alpha(alpha, n: int):
+    """``alpha`` as a float (shared) or as an array of ``n`` per-tone values, each in ``(0, 1)``."""
+    if np.ndim(alpha) == 0:
+        return _check_alpha(alpha)
+    try:
+        aq = np.asarray(alpha, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ValueError("alpha must be a real number or one real number per tone") from None
+    if aq.size != n:
+        raise ValueError(f"alpha must be one number or {n} per-tone values, got {aq.size}")
+    if not np.all((aq > 0.0) & (aq < 1.0)):
+        raise ValueError(f"alpha must lie in the open interval (0, 1), got {aq.tolist()}")
+    return aq
 
 
 def _check_count(value: int, name: str) -> int:
@@ -191,39 +230,6 @@ def _ppow(p: ArrayLike, k: int) -> FloatArray:
     return _pmul(*([p] * k))
 
 
-def _series(num: FloatArray, den: FloatArray, m: int) -> FloatArray:
-    """First ``m`` coefficients of the power series of ``num/den`` in ``z^-1``.
-
-    ``den[0]`` must be non-zero.  Computed by the forward recursion
-    ``k_j = (num_j - sum_{i=1..j} den_i k_{j-i}) / den_0``.
-    """
-    k = np.zeros(m)
-    for j in range(m):
-        acc = num[j] if j < num.size else 0.0
-        for i in range(1, min(j, den.size - 1) + 1):
-            acc -= den[i] * k[j - i]
-        k[j] = acc / den[0]
-    return k
-
-
-def _diophantine(a_poly: FloatArray, target: FloatArray, m: int) -> tuple[FloatArray, FloatArray]:
-    """Solve ``K A + z^-m B = T`` with ``deg K = m - 1`` and ``deg B = deg A - 1``.
-
-    ``A(0) != 0`` makes ``A`` and ``z^-m`` coprime, so for ``deg T <= deg A``
-    the minimal-degree solution is unique: matching the coefficients of
-    ``z^0 ... z^-(m-1)`` gives ``K = [T/A]_m`` (the first ``m`` terms of the
-    power series of ``T/A``), and then ``B = (T - K A) / z^-m`` exactly.
-    """
-    d = a_poly.size - 1
-    k = _series(target, a_poly, m)
-    total = m + d
-    resid = np.zeros(total)
-    resid[: target.size] += target
-    resid[: k.size + a_poly.size - 1] -= np.convolve(k, a_poly)
-    b = resid[m:].copy()
-    return k, b
-
-
 def _real_sections(p: FloatArray) -> tuple[float, list[FloatArray]]:
     """Factor a real polynomial in ``z^-1`` into sections of order <= 2.
 
@@ -275,9 +281,25 @@ def _pad3(p: FloatArray) -> FloatArray:
     return out
 
 
-def _tone_sections(w: FloatArray, r: float = 1.0) -> list[FloatArray]:
-    """Per-tone quadratics ``1 - 2 r cos(w_i) z^-1 + r^2 z^-2``."""
-    return [np.array([1.0, -2.0 * r * np.cos(wi), r * r]) for wi in w]
+def _tone_sections(w: FloatArray, r=1.0) -> list[FloatArray]:
+    """Per-tone quadratics ``1 - 2 r_i cos(w_i) z^-1 + r_i^2 z^-2`` (``r``: one radius or one per tone)."""
+    radii = np.broadcast_to(np.asarray(r, dtype=float), w.shape)
+    return [np.array([1.0, -2.0 * ri * np.cos(wi), ri * ri]) for wi, ri in zip(w, radii)]
+
+
+def _den_sections(qden: FloatArray) -> list[FloatArray]:
+    """The per-tone sections ``[1, qden_i0, qden_i1]`` of a compiled cascade."""
+    return [np.array([1.0, row[0], row[1]]) for row in qden]
+
+
+def _damped_poly(w: FloatArray, al) -> FloatArray:
+    """``A(alpha z^-1)`` (shared ``alpha``) or ``A_Q = prod(1 - 2 alpha_i cos w_i z^-1 + alpha_i^2 z^-2)``."""
+    if isinstance(al, np.ndarray):
+        out = np.zeros(2 * w.size + 1)
+        damped_tone_poly(2.0 * np.cos(w), al, w.size, out)
+        return out
+    a = _disturbance_poly(w)
+    return a * al ** np.arange(a.size)
 
 
 def _blocks_from(num: FloatArray, den_sections: list[FloatArray]) -> Blocks:
@@ -297,6 +319,350 @@ def _blocks_from(num: FloatArray, den_sections: list[FloatArray]) -> Blocks:
 
 def _identity_blocks() -> Blocks:
     return [(np.array([1.0]), np.array([1.0]))]
+
+
+# --------------------------------------------------------------------------
+# compiled coefficient routines: the Q filter the observer runs
+# --------------------------------------------------------------------------
+# These are the one implementation of the Q designs. The adaptive observer's
+# numba kernel (benchmark.algorithms._anbdo_kernels) calls them on every Q
+# update; the design functions of this module call them too and only factor
+# or expand what they return. A Q filter is held as a cascade of ``nblk``
+# blocks: block ``b`` is the FIR numerator ``qnum[b, :]`` (ascending z^-1)
+# followed, for the IIR designs, by the ``n`` per-tone all-pole sections
+# ``1 + qden[i, 0] z^-1 + qden[i, 1] z^-2`` (FIR: no sections). They write
+# into arrays they are given and never allocate, so they are compiled without
+# numba's reference counting (``_nrt=False``), as the observer's kernel is.
+DESIGN_CODES = {"multi": 0, "direct": 1, "fir": 2}
+"""Integer code of each design in the compiled routines."""
+
+
+@numba.njit(cache=True, _nrt=False)
+def tone_poly(x, n, out):
+    """Expand ``A = prod_i (1 - x_i z^-1 + z^-2)`` (``x_i = 2 cos w_i``) into ``out[:2n+1]``."""
+    for j in range(2 * n + 1):
+        out[j] = 0.0
+    out[0] = 1.0
+    deg = 0
+    for i in range(n):
+        xi = x[i]
+        for j in range(deg + 2, -1, -1):
+            v = out[j]
+            if j >= 1:
+                v -= xi * out[j - 1]
+            if j >= 2:
+                v += out[j - 2]
+            out[j] = v
+        deg += 2
+
+
+@numba.njit(cache=True, _nrt=False)
+def damped_tone_poly(x, aq, n, out):
+    """Expand ``A_Q = prod_i (1 - aq_i x_i z^-1 + aq_i^2 z^-2)`` into ``out[:2n+1]``.
+
+    With equal ``aq_i = alpha`` this is ``A(alpha z^-1)``.
+    """
+    for j in range(2 * n + 1):
+        out[j] = 0.0
+    out[0] = 1.0
+    deg = 0
+    for i in range(n):
+        c1 = aq[i] * x[i]
+        c2 = aq[i] * aq[i]
+        for j in range(deg + 2, -1, -1):
+            v = out[j]
+            if j >= 1:
+                v -= c1 * out[j - 1]
+            if j >= 2:
+                v += c2 * out[j - 2]
+            out[j] = v
+        deg += 2
+
+
+def q_work_size(n: int, m: int, nyquist_zeros: int = 0) -> int:
+    """Length of the scratch array ``work`` of :func:`q_coefficients`."""
+    nz = int(nyquist_zeros)
+    return int(n + 2 * n + 1 + 2 * m + 1 + 2 * nz + nz * nz)
+
+
+def q_k_slice(n: int, m: int, nyquist_zeros: int = 0) -> slice:
+    """Where :func:`q_coefficients` leaves the Diophantine factor ``K`` in ``work``."""
+    start = n + 2 * n + 1 + m
+    return slice(start, start + m + int(nyquist_zeros))
+
+
+@numba.njit(cache=True, _nrt=False)
+def q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work, per_tone, aq, aqpoly):
+    """Coefficients of the Q cascade from the tones ``x_i = 2 cos(omega_i)``.
+
+    Parameters
+    ----------
+    x : ndarray
+        ``n`` tones as ``2 cos(omega_i)``.
+    n, m : int
+        Number of tones; delay compensated by Q.
+    design : int
+        :data:`DESIGN_CODES`: 0 multi-Q, 1 direct-Q, 2 FIR.
+    nq0 : int
+        multi-Q: number of Q0 blocks; FIR: number of zeros of Q at z = -1.
+    alpha : float
+        Shared damping (used when ``per_tone = 0``).
+    apoly : ndarray
+        Out: ``A(z^-1)`` (``2n + 1`` coefficients).
+    qnum : ndarray, shape (nblk, L)
+        Out: FIR numerator of each block (multi-Q: ``m`` blocks Q1 then ``nq0`` blocks
+        Q0; direct-Q and FIR: one block).
+    qden : ndarray, shape (n, 2)
+        Out: per-tone denominators ``(-alpha_i x_i, alpha_i^2)``.
+    work : ndarray
+        Scratch of :func:`q_work_size` entries (the Diophantine ``K`` is left at
+        :func:`q_k_slice`).
+    per_tone : int
+        1: tone ``i`` has its own damping ``aq[i]``; 0: every tone has ``alpha``.
+    aq, aqpoly : ndarray
+        Per-tone dampings; out: ``A_Q`` when ``per_tone = 1``.
+
+    Notes
+    -----
+    multi-Q: ``z^-1 Q1 = 1 - A/A_Q`` and ``Q0 = 1 - k0 A/A_Q`` ([CT13] eqs. 13-14): with
+    a shared alpha ``b_{i-1} = (alpha^i - 1) a_i`` and ``b_i = (alpha^i - alpha^n) a_i``
+    (``b_n = 0`` exactly); per tone ``b_{i-1} = c_i - a_i`` and ``b_i = c_i - k0 a_i``
+    with ``c_i`` the coefficients of ``A_Q`` and ``k0 = prod aq_i``. direct-Q: ``B_Q`` of
+    ``K A + z^-m B_Q = A_Q`` ([CT15] eq. 11). FIR: ``(1 - K A) / z^-m`` with
+    ``K = [1/A]_m`` ([CT15] eq. 4), optionally with ``nq0`` zeros at z = -1.
+    """
+    deg = 2 * n
+    tone_poly(x, n, apoly)
+    if per_tone == 1:
+        damped_tone_poly(x, aq, n, aqpoly)
+        for i in range(n):
+            qden[i, 0] = -aq[i] * x[i]
+            qden[i, 1] = aq[i] * aq[i]
+    else:
+        for i in range(n):
+            qden[i, 0] = -alpha * x[i]
+            qden[i, 1] = alpha * alpha
+    for b in range(qnum.shape[0]):     # qnum[:, :] = 0 without a view
+        for j in range(qnum.shape[1]):
+            qnum[b, j] = 0.0
+    if design == 0 and per_tone == 1:
+        k0 = 1.0
+        for i in range(n):
+            k0 *= aq[i]
+        for i in range(deg + 1):
+            if i >= 1:
+                for b in range(m):
+                    qnum[b, i - 1] = aqpoly[i] - apoly[i]
+            for b in range(m, m + nq0):
+                qnum[b, i] = aqpoly[i] - k0 * apoly[i]
+        return
+    if design == 0:
+        multi_q_numerators(n, m, nq0, alpha, apoly, qnum)
+    else:
+        diophantine_numerator(n, m, design, nq0, alpha, apoly, qnum, work, per_tone, aqpoly)
+
+
+@numba.njit(cache=True, _nrt=False)
+def multi_q_numerators(n, m, nq0, alpha, apoly, qnum):
+    """Shared-alpha multi-Q numerators: Q1 ``b_{i-1} = (alpha^i - 1) a_i``, Q0 ``b_i = (alpha^i - alpha^n) a_i``."""
+    deg = 2 * n
+    pw = 1.0
+    an = alpha ** n
+    for i in range(deg + 1):
+        if i >= 1:
+            for b in range(m):
+                qnum[b, i - 1] = (pw - 1.0) * apoly[i]
+        for b in range(m, m + nq0):
+            qnum[b, i] = 0.0 if i == n else (pw - an) * apoly[i]
+        pw *= alpha
+
+
+@numba.njit(cache=True, _nrt=False)
+def diophantine_numerator(n, m, design, nq0, alpha, apoly, qnum, work, per_tone, aqpoly):
+    """Direct-Q (``design = 1``) or FIR (``design = 2``) numerator ``qnum[0]``.
+
+    The target ``T`` is ``A_Q`` (``aqpoly`` when ``per_tone = 1``, else ``A(alpha z^-1)``)
+    for direct-Q and 1 for FIR; ``K`` is the first ``m`` terms of ``T/A`` (the unique
+    minimal solution, ``A(0) = 1``) and ``B = (T - K A) / z^-m``. FIR with ``nq0 = nz > 0``
+    zeros of Q at z = -1: ``K = K0 + z^-m R`` with ``R`` of degree ``nz - 1`` chosen so that
+    ``d^j/dv^j (1 - K A) = 0`` at ``v = z^-1 = -1`` for ``j < nz`` (a small linear system).
+    """
+    deg = 2 * n
+    tgt = work[n:n + deg + 1 + m]
+    kk = work[n + deg + 1 + m:n + deg + 1 + 2 * m]
+    pw = 1.0
+    for i in range(deg + 1 + m):
+        tgt[i] = 0.0
+    for i in range(deg + 1):
+        if design == 1:
+            tgt[i] = aqpoly[i] if per_tone == 1 else apoly[i] * pw
+        else:
+            tgt[i] = 1.0 if i == 0 else 0.0
+        pw *= alpha
+    for j in range(m):
+        acc = tgt[j]
+        for i in range(1, min(j, deg) + 1):
+            acc -= apoly[i] * kk[j - i]
+        kk[j] = acc
+    klen = m
+    qlen = deg
+    if design == 2 and nq0 > 0:
+        nz = nq0
+        kk = work[n + deg + 1 + m:n + deg + 1 + 2 * m + nz]
+        mx = work[n + deg + 1 + 2 * m + nz:n + deg + 1 + 2 * m + nz + nz * nz]
+        rhs = work[n + deg + 1 + 2 * m + nz + nz * nz:n + deg + 1 + 2 * m + 2 * nz + nz * nz]
+        for d in range(nz):
+            acc = 1.0 if d == 0 else 0.0
+            for j in range(d, m + deg):
+                c = 0.0
+                for i in range(m):
+                    if 0 <= j - i <= deg:
+                        c += kk[i] * apoly[j - i]
+                acc -= c * _derivative_factor(j, d)
+            rhs[d] = acc
+            for r in range(nz):
+                acc = 0.0
+                for i in range(deg + 1):
+                    j = m + r + i
+                    if j >= d:
+                        acc += apoly[i] * _derivative_factor(j, d)
+                mx[d * nz + r] = acc
+        _solve_small(mx, rhs, nz)
+        for r in range(nz):
+            kk[m + r] = rhs[r]
+        klen = m + nz
+        qlen = deg + nz
+    for j in range(qlen):     # B = (T - K A) shifted by m
+        idx = j + m
+        acc = tgt[idx] if idx <= deg else 0.0
+        for i in range(klen):
+            if 0 <= idx - i <= deg:
+                acc -= kk[i] * apoly[idx - i]
+        qnum[0, j] = acc
+
+
+@numba.njit(cache=True, _nrt=False)
+def _derivative_factor(j, d):
+    """d-th derivative of v^j at v = -1: j (j-1) ... (j-d+1) (-1)^(j-d)."""
+    f = 1.0
+    for t in range(d):
+        f *= j - t
+    return f if (j - d) % 2 == 0 else -f
+
+
+@numba.njit(cache=True, _nrt=False)
+def _solve_small(a, b, nz):
+    """Solve the nz x nz system ``a`` (row-major, flat) x = b in place (partial pivoting)."""
+    for c in range(nz):
+        piv = c
+        for r in range(c + 1, nz):
+            if abs(a[r * nz + c]) > abs(a[piv * nz + c]):
+                piv = r
+        if piv != c:
+            for j in range(nz):
+                t = a[c * nz + j]
+                a[c * nz + j] = a[piv * nz + j]
+                a[piv * nz + j] = t
+            t = b[c]
+            b[c] = b[piv]
+            b[piv] = t
+        dia = a[c * nz + c]
+        if dia == 0.0:
+            dia = 1e-300
+        for r in range(c + 1, nz):
+            f = a[r * nz + c] / dia
+            for j in range(c, nz):
+                a[r * nz + j] -= f * a[c * nz + j]
+            b[r] -= f * b[c]
+    for c in range(nz - 1, -1, -1):
+        acc = b[c]
+        for j in range(c + 1, nz):
+            acc -= a[c * nz + j] * b[j]
+        dia = a[c * nz + c]
+        b[c] = acc / (dia if dia != 0.0 else 1e-300)
+
+
+def q_cascade(omegas: ArrayLike, alpha: float | ArrayLike, m: int, design: Design = "multi",
+              q0_blocks: int = 0, nyquist_zeros: int = 0) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The Q filter in the cascade form the observer runs (:func:`q_coefficients`).
+
+    Parameters
+    ----------
+    omegas : array_like
+        ``n`` tone frequencies in rad/sample (closed interval ``[0, pi]``).
+    alpha : float or array_like
+        Shared damping in ``(0, 1)``, or one per tone.
+    m : int
+        Delay compensated, ``>= 1``.
+    design : {"multi", "direct", "fir"}
+    q0_blocks : int
+        Number of Q0 blocks (multi-Q).
+    nyquist_zeros : int
+        Zeros of Q at z = -1 (FIR).
+
+    Returns
+    -------
+    (qnum, qden, k) : tuple of numpy.ndarray
+        Block numerators ``(nblk, L)``, per-tone denominators ``(n, 2)`` and the
+        Diophantine factor ``K`` (direct-Q and FIR; empty for multi-Q).
+    """
+    w = _check_omegas(omegas, closed=True)
+    if design not in DESIGN_CODES:
+        raise ValueError(f"design must be 'multi', 'direct' or 'fir', got {design!r}")
+    m = _check_count(m, "m")
+    if m < 1:
+        raise ValueError(f"m must be >= 1 for the cascade form, got {m}")
+    al = _check_tone_alpha(alpha, w.size)
+    q = _check_count(q0_blocks, "q0_blocks")
+    nz = _check_count(nyquist_zeros, "nyquist_zeros")
+    return _q_cascade(w, al, m, design, q, nz)
+
+
+def _q_cascade(w: FloatArray, al, m: int, design: str, q0: int, nz: int):
+    n = w.size
+    per_tone = isinstance(al, np.ndarray)
+    aq = al if per_tone else np.full(n, al)
+    code = DESIGN_CODES[design]
+    nblk = m + q0 if code == 0 else 1
+    nq0 = q0 if code == 0 else nz if code == 2 else 0
+    qnum = np.zeros((nblk, 2 * n + 1 + (nz if code == 2 else 0)))
+    qden = np.zeros((n, 2))
+    work = np.zeros(q_work_size(n, m, nz if code == 2 else 0))
+    q_coefficients(2.0 * np.cos(w), n, m, code, nq0, float(aq[0]), np.zeros(2 * n + 1), qnum, qden, work,
+                   int(per_tone), np.ascontiguousarray(aq, dtype=float), np.zeros(2 * n + 1))
+    k = work[q_k_slice(n, m, nz if code == 2 else 0)].copy() if code else np.zeros(0)
+    return qnum, qden, k
+
+
+def q_cascade_response(qnum: ArrayLike, qden: ArrayLike, omegas_eval: ArrayLike, iir: bool = True) -> ComplexArray:
+    """Frequency response of a cascade held as by :func:`q_coefficients`.
+
+    Parameters
+    ----------
+    qnum : array_like, shape (..., nblk, L)
+        Block numerators (leading axes: a batch of filters).
+    qden : array_like, shape (..., n, 2)
+        Per-tone denominators, shared by every block (ignored when ``iir`` is False).
+    omegas_eval : array_like
+        1-D evaluation frequencies in rad/sample.
+    iir : bool
+        Whether the blocks have the per-tone sections (False for FIR).
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., len(omegas_eval))
+    """
+    qnum = np.asarray(qnum, dtype=float)
+    qden = np.asarray(qden, dtype=float)
+    zi = np.exp(-1j * np.atleast_1d(_check_eval(omegas_eval)))
+    num = np.zeros(qnum.shape[:-1] + zi.shape, dtype=complex)
+    for j in range(qnum.shape[-1] - 1, -1, -1):        # Horner, per block
+        num = num * zi + qnum[..., j, None]
+    h = np.prod(num, axis=-2)
+    if iir:
+        den = np.prod(1.0 + qden[..., 0, None] * zi + qden[..., 1, None] * zi * zi, axis=-2)
+        h = h / den ** qnum.shape[-2]
+    return h
 
 
 # --------------------------------------------------------------------------
@@ -323,7 +689,8 @@ def disturbance_polynomial(omegas: ArrayLike) -> FloatArray:
 
 
 def _disturbance_poly(w: FloatArray) -> FloatArray:
-    a = _pmul(*_tone_sections(w))
+    a = np.zeros(2 * w.size + 1)
+    tone_poly(2.0 * np.cos(w), w.size, a)       # the observer's expansion, made exactly symmetric
     return 0.5 * (a + a[::-1])
 
 
@@ -463,10 +830,12 @@ def fir_q_k(omegas: ArrayLike, m: int) -> FloatArray:
     """
     w = _check_omegas(omegas)
     m = _check_count(m, "m")
-    return _series(np.array([1.0]), _disturbance_poly(w), m)
+    if m == 0:
+        return np.zeros(0)
+    return _q_cascade(w, 0.5, m, "fir", 0, 0)[2]
 
 
-def fir_q(omegas: ArrayLike, m: int) -> Filter:
+def fir_q(omegas: ArrayLike, m: int, nyquist_zeros: int = 0) -> Filter:
     """FIR internal-model Q filter ([CT15] eqs. 3-4, general ``n`` and ``m``).
 
     Derivation: the internal-model condition ``1 - z^-m Q = K A`` ([CT15]
@@ -484,29 +853,38 @@ def fir_q(omegas: ArrayLike, m: int) -> Filter:
     ``Q = (sin((m+1) omega) - sin(m omega) z^-1) / sin(omega)``.  For
     ``m = 0`` the minimal solution is ``K = 0``, ``Q = 1``.
 
+    With ``nyquist_zeros = nz > 0`` (the observer's ``fir_nyquist_zeros``),
+    ``K = K_0 + z^-m R`` with ``R`` of degree ``nz - 1`` chosen so that ``Q`` has
+    ``nz`` zeros at ``z = -1`` (``1 - K A`` and its first ``nz - 1`` derivatives
+    in ``z^-1`` equal 1 and 0 there); ``1 - z^-m Q = K A`` still holds, so the
+    notch at the tones is kept exactly, and ``Q`` has ``2n + nz`` coefficients.
+
     Parameters
     ----------
     omegas : array_like
         ``n`` tone frequencies in rad/sample, each in ``(0, pi)``.
     m : int
         Delay to compensate, ``>= 0``.
+    nyquist_zeros : int, optional
+        Zeros of ``Q`` at ``z = -1`` (default 0: the minimal FIR ``Q``).
 
     Returns
     -------
     (b, a) : tuple of numpy.ndarray
-        ``b`` has ``2n`` coefficients, ``a = [1.0]``.
+        ``b`` has ``2n + nyquist_zeros`` coefficients, ``a = [1.0]``.
     """
     w = _check_omegas(omegas)
     m = _check_count(m, "m")
+    nz = _check_count(nyquist_zeros, "nyquist_zeros")
     if m == 0:
         return np.array([1.0]), np.array([1.0])
-    _, b = _diophantine(_disturbance_poly(w), np.array([1.0]), m)
-    return b, np.array([1.0])
+    qnum, _, _ = _q_cascade(w, 0.5, m, "fir", 0, nz)
+    return qnum[0, : 2 * w.size + nz].copy(), np.array([1.0])
 
 
-def fir_q_blocks(omegas: ArrayLike, m: int) -> Blocks:
+def fir_q_blocks(omegas: ArrayLike, m: int, nyquist_zeros: int = 0) -> Blocks:
     """Cascade form of :func:`fir_q` (numerator factored, ``a = [1, 0, 0]``)."""
-    b, _ = fir_q(omegas, m)
+    b, _ = fir_q(omegas, m, nyquist_zeros)
     if b.size == 1:
         return _identity_blocks()
     return _blocks_from(b, [])
@@ -515,7 +893,7 @@ def fir_q_blocks(omegas: ArrayLike, m: int) -> Blocks:
 # --------------------------------------------------------------------------
 # direct-Q design
 # --------------------------------------------------------------------------
-def direct_q_k(omegas: ArrayLike, alpha: float, m: int) -> FloatArray:
+def direct_q_k(omegas: ArrayLike, alpha: float | ArrayLike, m: int) -> FloatArray:
     """FIR factor ``K`` of the direct-Q design (see :func:`direct_q`).
 
     Returns
@@ -525,13 +903,16 @@ def direct_q_k(omegas: ArrayLike, alpha: float, m: int) -> FloatArray:
         (empty for ``m = 0``); ``1 - z^-m Q = K A / A(alpha z^-1)``.
     """
     w = _check_omegas(omegas)
-    al = _check_alpha(alpha)
+    al = _check_tone_alpha(alpha, w.size)
     m = _check_count(m, "m")
-    a = _disturbance_poly(w)
-    return _series(a * al ** np.arange(a.size), a, m)
+    return _direct_q_k(w, al, m)
 
 
-def direct_q(omegas: ArrayLike, alpha: float, m: int) -> Filter:
+def _direct_q_k(w: FloatArray, al, m: int) -> FloatArray:
+    return np.zeros(0) if m == 0 else _q_cascade(w, al, m, "direct", 0, 0)[2]
+
+
+def direct_q(omegas: ArrayLike, alpha: float | ArrayLike, m: int) -> Filter:
     """Direct-Q design ``Q = B_Q / A(alpha z^-1)`` ([CT15] eqs. 6, 11, 12).
 
     ``K`` (FIR, length ``m``) and ``B_Q`` (degree ``2n - 1``) solve the
@@ -550,12 +931,16 @@ def direct_q(omegas: ArrayLike, alpha: float, m: int) -> Filter:
     :func:`q0_filter`).  The disturbance-rejection factor is
     ``1 - z^-m Q = K A / A(alpha z^-1)``.
 
+    With one ``alpha_i`` per tone, ``A(alpha z^-1)`` is replaced by
+    ``A_Q = prod(1 - 2 alpha_i cos(omega_i) z^-1 + alpha_i^2 z^-2)`` (the
+    observer's per-tone damping); the notch is exact for any ``alpha_i``.
+
     Parameters
     ----------
     omegas : array_like
         ``n`` tone frequencies in rad/sample, each in ``(0, pi)``.
-    alpha : float
-        Damping factor in ``(0, 1)`` (closer to 1: narrower notch).
+    alpha : float or array_like
+        Damping factor in ``(0, 1)`` (closer to 1: narrower notch), or one per tone.
     m : int
         Delay to compensate, ``>= 0``.
 
@@ -565,37 +950,35 @@ def direct_q(omegas: ArrayLike, alpha: float, m: int) -> Filter:
         ``b = B_Q`` (``2n`` coefficients), ``a = A(alpha z^-1)``.
     """
     w = _check_omegas(omegas)
-    al = _check_alpha(alpha)
+    al = _check_tone_alpha(alpha, w.size)
     m = _check_count(m, "m")
     return _direct_q(w, al, m)
 
 
-def _direct_q(w: FloatArray, al: float, m: int) -> Filter:
+def _direct_q(w: FloatArray, al, m: int) -> Filter:
     if m == 0:
         return np.array([1.0]), np.array([1.0])
-    a = _disturbance_poly(w)
-    aa = a * al ** np.arange(a.size)
-    _, b = _diophantine(a, aa, m)
-    return b, aa
+    qnum, _, _ = _q_cascade(w, al, m, "direct", 0, 0)
+    return qnum[0, : 2 * w.size].copy(), _damped_poly(w, al)
 
 
-def direct_q_blocks(omegas: ArrayLike, alpha: float, m: int) -> Blocks:
+def direct_q_blocks(omegas: ArrayLike, alpha: float | ArrayLike, m: int) -> Blocks:
     """Cascade form of :func:`direct_q`.
 
     Denominator blocks are the per-tone ``1 - 2 alpha cos(omega_i) z^-1 +
     alpha^2 z^-2``; numerator blocks come from the roots of ``B_Q``.
     """
     w = _check_omegas(omegas)
-    al = _check_alpha(alpha)
+    al = _check_tone_alpha(alpha, w.size)
     m = _check_count(m, "m")
     return _direct_q_blocks(w, al, m)
 
 
-def _direct_q_blocks(w: FloatArray, al: float, m: int) -> Blocks:
+def _direct_q_blocks(w: FloatArray, al, m: int) -> Blocks:
     if m == 0:
         return _identity_blocks()
-    b, _ = _direct_q(w, al, m)
-    return _blocks_from(b, _tone_sections(w, al))
+    qnum, qden, _ = _q_cascade(w, al, m, "direct", 0, 0)
+    return _blocks_from(qnum[0, : 2 * w.size], _den_sections(qden))
 
 
 def direct_q_sensitivity_blocks(omegas: ArrayLike, alpha: float, m: int) -> Blocks:
@@ -613,8 +996,7 @@ def direct_q_sensitivity_blocks(omegas: ArrayLike, alpha: float, m: int) -> Bloc
     m = _check_count(m, "m")
     if m == 0:
         return [(np.array([0.0]), np.array([1.0]))]
-    a = _disturbance_poly(w)
-    k = _series(a * al ** np.arange(a.size), a, m)
+    k = _direct_q_k(w, al, m)
     blocks: Blocks = [(num, den) for num, den in zip(_tone_sections(w), _tone_sections(w, al))]
     if k.size > 1:
         blocks.extend(_blocks_from(k, []))
@@ -626,12 +1008,14 @@ def direct_q_sensitivity_blocks(omegas: ArrayLike, alpha: float, m: int) -> Bloc
 # --------------------------------------------------------------------------
 # multi-Q design: Q1 and Q0 blocks
 # --------------------------------------------------------------------------
-def q1_filter(omegas: ArrayLike, alpha: float) -> Filter:
+def q1_filter(omegas: ArrayLike, alpha: float | ArrayLike) -> Filter:
     """Baseline one-step-advance filter ``Q1`` ([CT13] eq. 14, [CT15] eq. 7).
 
     ``Q1 = sum_{i=1..2n} (alpha^i - 1) a_i z^-(i-1) / A(alpha z^-1)``
     (``a_0 = a_2n = 1``), i.e. ``z^-1 Q1 = 1 - A/A(alpha z^-1)``;
-    ``Q1(e^{j w_i}) = e^{j w_i}`` at every tone.
+    ``Q1(e^{j w_i}) = e^{j w_i}`` at every tone. With one ``alpha_i`` per tone,
+    ``z^-1 Q1 = 1 - A/A_Q`` (``b_{i-1} = c_i - a_i``, ``c_i`` the coefficients of
+    ``A_Q``; see :func:`direct_q`).
 
     Returns
     -------
@@ -639,45 +1023,46 @@ def q1_filter(omegas: ArrayLike, alpha: float) -> Filter:
         ``b`` (``2n`` coefficients) and ``a = A(alpha z^-1)``.
     """
     w = _check_omegas(omegas)
-    al = _check_alpha(alpha)
+    al = _check_tone_alpha(alpha, w.size)
     return _q1(w, al)
 
 
-def _q1(w: FloatArray, al: float) -> Filter:
-    a = _disturbance_poly(w)
-    pw = al ** np.arange(a.size)
-    return (pw[1:] - 1.0) * a[1:], a * pw
+def _q1(w: FloatArray, al) -> Filter:
+    qnum, _, _ = _q_cascade(w, al, 1, "multi", 0, 0)
+    return qnum[0, : 2 * w.size].copy(), _damped_poly(w, al)
 
 
-def q1_blocks(omegas: ArrayLike, alpha: float) -> Blocks:
+def q1_blocks(omegas: ArrayLike, alpha: float | ArrayLike) -> Blocks:
     """Cascade form of :func:`q1_filter` (``n`` blocks)."""
     w = _check_omegas(omegas)
-    al = _check_alpha(alpha)
+    al = _check_tone_alpha(alpha, w.size)
     return _q1_blocks(w, al)
 
 
-def _q1_blocks(w: FloatArray, al: float) -> Blocks:
-    b, _ = _q1(w, al)
-    return _blocks_from(b, _tone_sections(w, al))
+def _q1_blocks(w: FloatArray, al) -> Blocks:
+    qnum, qden, _ = _q_cascade(w, al, 1, "multi", 0, 0)
+    return _blocks_from(qnum[0, : 2 * w.size], _den_sections(qden))
 
 
-def q0_filter(omegas: ArrayLike, alpha: float, k0: float | None = None) -> Filter:
+def q0_filter(omegas: ArrayLike, alpha: float | ArrayLike, k0: float | None = None) -> Filter:
     """Zero-delay block ``Q0`` ([CT13] section IV-A, eq. 13).
 
     ``B_Q0 = A(alpha z^-1) - k0 A(z^-1)``, i.e.
     ``Q0 = 1 - k0 A/A(alpha z^-1)``: unit gain (``Q0 = 1``) at every tone and
     ``|Q0| ~ 1 - k0`` away from them.  With the default ``k0 = alpha^n`` the
     middle coefficient vanishes and ``B_Q0`` contains the factor
-    ``1 - alpha z^-2`` (zeros at ``+-sqrt(alpha)``, [CT13] Appendix).
+    ``1 - alpha z^-2`` (zeros at ``+-sqrt(alpha)``, [CT13] Appendix). With one
+    ``alpha_i`` per tone, ``A_Q`` replaces ``A(alpha z^-1)`` and the default is
+    ``k0 = prod alpha_i``.
 
     Parameters
     ----------
     omegas : array_like
         ``n`` tone frequencies in rad/sample, each in ``(0, pi)``.
-    alpha : float
-        Damping factor in ``(0, 1)``.
+    alpha : float or array_like
+        Damping factor in ``(0, 1)``, or one per tone.
     k0 : float, optional
-        Scalar ``K``; default ``alpha**n``.
+        Scalar ``K``; default ``alpha**n`` (``prod alpha_i``).
 
     Returns
     -------
@@ -685,43 +1070,43 @@ def q0_filter(omegas: ArrayLike, alpha: float, k0: float | None = None) -> Filte
         ``b = B_Q0`` (``2n + 1`` coefficients), ``a = A(alpha z^-1)``.
     """
     w = _check_omegas(omegas)
-    al = _check_alpha(alpha)
-    return _q0(w, al, _check_k0(k0, al, w.size))
+    al = _check_tone_alpha(alpha, w.size)
+    return _q0(w, al, _check_k0(k0))
 
 
-def _check_k0(k0: float | None, al: float, n: int) -> float:
+def _check_k0(k0: float | None) -> float | None:
     if k0 is None:
-        return al ** n
+        return None
     if isinstance(k0, bool) or not isinstance(k0, numbers.Real) or not np.isfinite(k0):
         raise ValueError(f"k0 must be a finite real number, got {k0!r}")
     return float(k0)
 
 
-def _q0(w: FloatArray, al: float, k0: float) -> Filter:
-    a = _disturbance_poly(w)
-    aa = a * al ** np.arange(a.size)
-    b = aa - k0 * a
-    if k0 == al ** w.size:
-        b[w.size] = 0.0  # exactly zero in theory ([CT13] Appendix, b_n = 0)
-    return b, aa
+def _q0(w: FloatArray, al, k0: float | None) -> Filter:
+    """``B_Q0`` and its denominator; ``k0 = None``: the observer's Q0 (default ``k0``)."""
+    aa = _damped_poly(w, al)
+    if k0 is None:
+        qnum, _, _ = _q_cascade(w, al, 0, "multi", 1, 0)
+        return qnum[0].copy(), aa
+    return aa - k0 * _disturbance_poly(w), aa
 
 
-def q0_blocks(omegas: ArrayLike, alpha: float, k0: float | None = None) -> Blocks:
+def q0_blocks(omegas: ArrayLike, alpha: float | ArrayLike, k0: float | None = None) -> Blocks:
     """Cascade form of :func:`q0_filter`.
 
-    With ``k0 = alpha^n`` the factor ``1 - alpha z^-2`` is split off exactly
-    (stable long division, its roots ``+-sqrt(alpha)`` lie inside the unit
-    circle) and only the degree ``2n - 2`` quotient is root-factored.
+    With a shared ``alpha`` and ``k0 = alpha^n`` the factor ``1 - alpha z^-2`` is
+    split off exactly (stable long division, its roots ``+-sqrt(alpha)`` lie inside
+    the unit circle) and only the degree ``2n - 2`` quotient is root-factored.
     """
     w = _check_omegas(omegas)
-    al = _check_alpha(alpha)
-    return _q0_blocks(w, al, _check_k0(k0, al, w.size))
+    al = _check_tone_alpha(alpha, w.size)
+    return _q0_blocks(w, al, _check_k0(k0))
 
 
-def _q0_blocks(w: FloatArray, al: float, k0: float) -> Blocks:
+def _q0_blocks(w: FloatArray, al, k0: float | None) -> Blocks:
     b, _ = _q0(w, al, k0)
     dens = _tone_sections(w, al)
-    if k0 != al ** w.size:
+    if k0 is not None or isinstance(al, np.ndarray):
         return _blocks_from(b, dens)
     # long division by (1 - alpha z^-2): q_k = b_k + alpha q_{k-2}
     quo = np.zeros(b.size - 2)
@@ -734,7 +1119,7 @@ def _q0_blocks(w: FloatArray, al: float, k0: float) -> Blocks:
     return blocks
 
 
-def multi_q(omegas: ArrayLike, alpha: float, m: int, q0_blocks: int = 0) -> Filter:
+def multi_q(omegas: ArrayLike, alpha: float | ArrayLike, m: int, q0_blocks: int = 0) -> Filter:
     """Multi-Q design ``Q = Q0^q0_blocks * Q1^m`` ([CT13] eqs. 18-20, [CT15] eq. 13).
 
     ``Q1`` is :func:`q1_filter` and ``Q0`` is :func:`q0_filter` with
@@ -746,14 +1131,15 @@ def multi_q(omegas: ArrayLike, alpha: float, m: int, q0_blocks: int = 0) -> Filt
     which still contains the factor ``N`` and hence vanishes at every tone
     (``Q0 = 1`` there): the ``Q0`` cascade only lowers ``|Q|`` away from the
     tones (``|Q0| ~ 1 - alpha^n`` there), it does not touch the notch.  For
-    ``q = 0`` this is [CT13] eq. 21/22.
+    ``q = 0`` this is [CT13] eq. 21/22. With one ``alpha_i`` per tone,
+    ``N = A/A_Q`` and ``k0 = prod alpha_i``.
 
     Parameters
     ----------
     omegas : array_like
         ``n`` tone frequencies in rad/sample, each in ``(0, pi)``.
-    alpha : float
-        Damping factor in ``(0, 1)``.
+    alpha : float or array_like
+        Damping factor in ``(0, 1)``, or one per tone.
     m : int
         Delay to compensate (number of ``Q1`` blocks), ``>= 0``.
     q0_blocks : int, optional
@@ -766,30 +1152,30 @@ def multi_q(omegas: ArrayLike, alpha: float, m: int, q0_blocks: int = 0) -> Filt
         :func:`multi_q_blocks` for anything numerical when ``alpha`` is near 1.
     """
     w = _check_omegas(omegas)
-    al = _check_alpha(alpha)
+    al = _check_tone_alpha(alpha, w.size)
     m = _check_count(m, "m")
     q = _check_count(q0_blocks, "q0_blocks")
     b1, aa = _q1(w, al)
-    b0, _ = _q0(w, al, al ** w.size)
+    b0, _ = _q0(w, al, None)
     return _pmul(_ppow(b1, m), _ppow(b0, q)), _ppow(aa, m + q)
 
 
-def multi_q_blocks(omegas: ArrayLike, alpha: float, m: int, q0_blocks: int = 0) -> Blocks:
+def multi_q_blocks(omegas: ArrayLike, alpha: float | ArrayLike, m: int, q0_blocks: int = 0) -> Blocks:
     """Cascade form of :func:`multi_q`: ``m`` copies of the ``Q1`` blocks then
     ``q0_blocks`` copies of the ``Q0`` blocks (``n`` blocks each)."""
     w = _check_omegas(omegas)
-    al = _check_alpha(alpha)
+    al = _check_tone_alpha(alpha, w.size)
     m = _check_count(m, "m")
     q = _check_count(q0_blocks, "q0_blocks")
     return _multi_q_blocks(w, al, m, q)
 
 
-def _multi_q_blocks(w: FloatArray, al: float, m: int, q: int) -> Blocks:
+def _multi_q_blocks(w: FloatArray, al, m: int, q: int) -> Blocks:
     if m == 0 and q == 0:
         return _identity_blocks()
     blocks: Blocks = []
     q1 = _q1_blocks(w, al) if m else []
-    q0 = _q0_blocks(w, al, al ** w.size) if q else []
+    q0 = _q0_blocks(w, al, None) if q else []
     for _ in range(m):
         blocks.extend((b.copy(), a.copy()) for b, a in q1)
     for _ in range(q):
@@ -1026,8 +1412,8 @@ def q_blocks_from_params(
         return _direct_q_blocks(w, al, m)
     if m == 0:
         return _identity_blocks()
-    _, b = _diophantine(_disturbance_poly(w), np.array([1.0]), m)
-    return _blocks_from(b, [])
+    qnum, _, _ = _q_cascade(w, 0.5, m, "fir", 0, 0)
+    return _blocks_from(qnum[0, : 2 * w.size], [])
 
 
 def q_sos_from_params(

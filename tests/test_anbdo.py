@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from benchmark import qfilter
 from benchmark.algorithms import _anbdo_kernels as K
 from benchmark.algorithms.anbdo import format_bias_table, frequency_bias_table
 from benchmark.lti import DiscreteTF
@@ -33,12 +34,13 @@ class _White:
         return self.std * np.random.default_rng(seed).standard_normal(n_samples)
 
 
-def synthetic_plant(noise=None) -> Plant:
-    """G = 0.5 z^-2 (known exactly), W = z^-1, no baseline feedback."""
+def synthetic_plant(noise=None, band_hz=(50.0, 95.0), search_band_hz=(40.0, 110.0)) -> Plant:
+    """G = 0.5 z^-2 (known exactly), W = z^-1, no baseline feedback; GIPSA's bands by default."""
     g = DiscreteTF([0.0, 0.0, 0.5], [1.0], FS, "G")
     w = DiscreteTF([0.0, 1.0], [1.0], FS, "W")
     c = DiscreteTF([0.0], [1.0], FS, "C")
-    return Plant("synthetic", FS, g, w, g, c, noise or _NoNoise())
+    return Plant("synthetic", FS, g, w, g, c, noise or _NoNoise(), band_hz=band_hz,
+                 search_band_hz=search_band_hz)
 
 
 def tone(f_hz, n, k_on=0, amp=0.01):
@@ -104,13 +106,14 @@ def test_estimates_stay_in_band(n_tones):
 
 
 def test_root_map_round_trip():
-    for tones in ([60.0], [55.0, 80.0], [50.0, 65.0, 80.0]):
+    for tones in ([60.0], [55.0, 80.0], [50.0, 65.0, 80.0], [45.0, 60.0, 80.0, 105.0],
+                  [45.0, 60.0, 80.0, 105.0, 140.0], [45.0, 60.0, 80.0, 105.0, 140.0, 190.0]):
         nt = len(tones)
         x = 2 * np.cos(2 * np.pi * np.array(tones) / FS)
         theta = np.zeros(nt)
-        K._theta_from_x(x, nt, theta, np.zeros(2 * (2 * nt + 1)))
+        K.theta_from_x(x, nt, theta, np.zeros(2 * (2 * nt + 1)))
         out = np.zeros(nt)
-        assert K._roots_x(theta, nt, out) == 1
+        assert K.roots_x(theta, nt, out, np.zeros((nt + 4, nt + 1))) == 1
         np.testing.assert_allclose(np.sort(out), np.sort(x), atol=1e-9)
 
 
@@ -209,13 +212,11 @@ def _q_response(x, aq, m=2, nq0=1, design=0, per_tone=1, alpha=0.93, n_w=2000):
     nblk = m + nq0 if design == 0 else 1
     qnum = np.zeros((nblk, nn + 1))
     qden = np.zeros((n, 2))
-    work = np.zeros(n + nn + 1 + 2 * m + 1)
+    work = np.zeros(qfilter.q_work_size(n, m))
     aqpoly = np.zeros(nn + 1)
-    if per_tone:
-        K._q_coefficients_per_tone(x, n, m, design, nq0, alpha, np.zeros(nn + 1), qnum, qden, work, 1,
-                                   np.asarray(aq, float), aqpoly)
-    else:   # the shared-alpha function the kernel runs when the table is off
-        K._q_coefficients(x, n, m, design, nq0, alpha, np.zeros(nn + 1), qnum, qden, work)
+    # the routine the kernel runs: per-tone alphas, or the shared alpha when the table is off
+    qfilter.q_coefficients(x, n, m, design, nq0, alpha, np.zeros(nn + 1), qnum, qden, work, int(per_tone),
+                           np.asarray(aq, float), aqpoly)
     w = np.linspace(1e-3, np.pi, n_w)
     zi = np.exp(-1j * w)
     den = np.ones_like(zi)
@@ -233,8 +234,8 @@ def _kernel_q_at(x, aq, w, m=2, nq0=1):
     nn = 2 * n
     qnum = np.zeros((m + nq0, nn + 1))
     qden = np.zeros((n, 2))
-    K._q_coefficients_per_tone(x, n, m, 0, nq0, 0.9, np.zeros(nn + 1), qnum, qden,
-                               np.zeros(n + nn + 2 * m + 2), 1, np.asarray(aq, float), np.zeros(nn + 1))
+    qfilter.q_coefficients(x, n, m, 0, nq0, 0.9, np.zeros(nn + 1), qnum, qden, np.zeros(qfilter.q_work_size(n, m)),
+                           1, np.asarray(aq, float), np.zeros(nn + 1))
     zi = np.exp(-1j * np.asarray(w, float))
     den = np.ones_like(zi)
     for i in range(n):
@@ -296,13 +297,13 @@ def test_per_tone_q0_zeros():
 def test_alpha_table_lookup():
     tab = np.array([0.93, 0.90, 0.88, 0.88, 0.92])
     f0, df = 50.0, 2.0
-    assert K._alpha_lookup(tab, f0, df, 40.0, 5) == 0.93        # clamped below
-    assert K._alpha_lookup(tab, f0, df, 70.0, 5) == 0.92        # clamped above
-    assert K._alpha_lookup(np.append(tab, [0.5, 0.5]), f0, df, 70.0, 5) == 0.92   # only size entries
-    assert K._alpha_lookup(tab, f0, df, 52.0, 5) == pytest.approx(0.90, abs=1e-15)
-    assert K._alpha_lookup(tab, f0, df, 51.0, 5) == pytest.approx(0.915, abs=1e-15)
-    assert K._alpha_lookup(tab, f0, df, 57.5, 5) == pytest.approx(0.88 + 0.75 * 0.04, abs=1e-15)
-    assert K._alpha_lookup(np.array([0.9, 0.0]), f0, df, 80.0, 1) == 0.9
+    assert K.alpha_lookup(tab, f0, df, 40.0, 5) == 0.93        # clamped below
+    assert K.alpha_lookup(tab, f0, df, 70.0, 5) == 0.92        # clamped above
+    assert K.alpha_lookup(np.append(tab, [0.5, 0.5]), f0, df, 70.0, 5) == 0.92   # only size entries
+    assert K.alpha_lookup(tab, f0, df, 52.0, 5) == pytest.approx(0.90, abs=1e-15)
+    assert K.alpha_lookup(tab, f0, df, 51.0, 5) == pytest.approx(0.915, abs=1e-15)
+    assert K.alpha_lookup(tab, f0, df, 57.5, 5) == pytest.approx(0.88 + 0.75 * 0.04, abs=1e-15)
+    assert K.alpha_lookup(np.array([0.9, 0.0]), f0, df, 80.0, 1) == 0.9
 
 
 def test_alpha_table_follows_the_model_mismatch():
@@ -329,7 +330,7 @@ def test_alpha_table_follows_the_model_mismatch():
     assert tab[(f >= 50) & (f <= 60)].max() == pytest.approx(0.88)
     assert tab[(f >= 95) & (f <= 105)].min() == pytest.approx(0.93)
     m_ok = np.array([[2.0, 0.0, 0.0, 1.0, 0.0, 0.0]])
-    _, _, tab_p = alpha_table(g, c, m_ok, 0, alpha_min=0.88, alpha_max=0.93, s_max_db=6.0)
+    _, _, tab_p = alpha_table(g, c, m_ok, 0, alpha_min=0.88, alpha_max=0.93, s_max_db=6.0, f_lo=40.0, f_hi=110.0)
     np.testing.assert_allclose(tab_p, 0.88)
 
 
@@ -383,3 +384,170 @@ def test_per_tone_alpha_compiled_and_interpreted_agree():
     rb = simulate(plant, b, y_ext, compiled=False)
     np.testing.assert_allclose(rb.y, ra.y, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(b.info()["alpha_q"], a.info()["alpha_q"], rtol=1e-12)
+
+
+# ----------------------------------------------------------------------------------------------
+# plant-derived settings
+def test_bands_come_from_the_plant_and_are_recorded():
+    """On GIPSA's bands every value is today's: prefilter 50-95 Hz, projection 40-110 Hz,
+    tones spread over 50-95 Hz, switch tolerance at 72.5 Hz; other bands move them all;
+    explicit values win; ``params`` records what was used."""
+    from benchmark.errors import ConfigError
+
+    def built(plant, **params):
+        algo = make_algorithm("anbdo-multiq", inverse="ls", **params)
+        algo.reset(plant.loop_context(100))
+        return algo, algo.kernel()[1]
+
+    algo, st = built(synthetic_plant(), n=3)
+    p = algo.params
+    assert (p["prefilter_lo_hz"], p["prefilter_hi_hz"], p["band_lo_hz"], p["band_hi_hz"]) == (50.0, 95.0, 40.0, 110.0)
+    assert p["init_hz"] == (57.5, 72.5, 87.5) and p["f_max"] == 1e6
+    assert st.P[K.P_X_LO] == 2.0 * np.cos(2.0 * np.pi * 110.0 / FS)
+    assert st.P[K.P_X_HI] == 2.0 * np.cos(2.0 * np.pi * 40.0 / FS)
+    assert st.P[K.P_X_TOL] == 2.0 * np.sin(2.0 * np.pi * 72.5 / FS) * 2.0 * np.pi * 0.3 / FS
+    np.testing.assert_array_equal(st.bp_sos, signal_butter(8, (50.0, 95.0)))
+    assert algo.overrides == {"inverse": "ls", "n": 3}      # the label does not change
+    # other bands, and explicit values
+    other = synthetic_plant(band_hz=(100.0, 200.0), search_band_hz=(80.0, 250.0))
+    algo, st = built(other, n=2, band_hi_hz=240.0)
+    p = algo.params
+    assert (p["prefilter_lo_hz"], p["prefilter_hi_hz"], p["band_lo_hz"], p["band_hi_hz"]) == (100.0, 200.0, 80.0, 240.0)
+    assert p["init_hz"] == (125.0, 175.0)
+    assert st.P[K.P_X_TOL] == 2.0 * np.sin(2.0 * np.pi * 150.0 / FS) * 2.0 * np.pi * 0.3 / FS
+    again = make_algorithm("anbdo-multiq", **p)               # recorded values reproduce the run
+    again.reset(other.loop_context(100))
+    assert again.params == p
+    # the same instance on another plant resolves again from what was requested
+    algo.reset(synthetic_plant().loop_context(100))
+    assert algo.params["prefilter_lo_hz"] == 50.0 and algo.params["band_hi_hz"] == 240.0
+    with pytest.raises(ConfigError, match="band_hz"):
+        built(synthetic_plant(band_hz=(0.0, 0.0)))
+    with pytest.raises(ConfigError, match="band_lo_hz"):
+        make_algorithm("anbdo-multiq", band_lo_hz=120.0, band_hi_hz=100.0)
+
+
+def signal_butter(order, band):
+    from scipy import signal as sg
+
+    return sg.butter(order, band, btype="bandpass", fs=FS, output="sos")
+
+
+def test_covariance_bound_follows_the_regressor_conditioning():
+    """f_max stays 1e6 wherever that is enough (GIPSA, n <= 3); three tones on the 2.5 kHz test
+    stage need a larger adaptation gain and get it."""
+    from benchmark.algorithms.anbdo import regressor_conditioning
+
+    assert regressor_conditioning([70.0], FS) == pytest.approx(1.0)
+    gipsa_like = synthetic_plant()
+    for n in (1, 2, 3):
+        algo = make_algorithm("anbdo-multiq", n=n)
+        algo.params.update(algo.plant_bands(gipsa_like.loop_context(10)))
+        assert algo.covariance_bound(gipsa_like.loop_context(10)) == 1e6
+    stage = load_plant("test-stage")
+    algo = make_algorithm("anbdo-directq", n=3)
+    algo.params.update(algo.plant_bands(stage.loop_context(10)))
+    rho = regressor_conditioning(algo.params["init_hz"], stage.fs)
+    assert rho < 1e-9
+    assert algo.covariance_bound(stage.loop_context(10)) == pytest.approx(10.0 * 0.08 / rho)
+
+
+def test_nominal_model_required_and_n_validated():
+    from benchmark.algorithms.anbdo import ANBDOBase
+    from benchmark.errors import ConfigError
+
+    assert ANBDOBase.requires_nominal
+    for bad in (0, 7):
+        with pytest.raises(ConfigError, match="tones"):
+            make_algorithm("anbdo-directq", n=bad)
+    assert make_algorithm("anbdo-multiq", n=6).params["alpha"] == 0.98
+    g = DiscreteTF([0.0, 0.0, 0.5], [1.0], FS, "G")
+    c = DiscreteTF([0.0], [1.0], FS, "C")
+    no_model = Plant("no-model", FS, g, g, None, c, _NoNoise(), band_hz=(50.0, 95.0))
+    with pytest.raises(ConfigError, match="nominal"):
+        simulate(no_model, make_algorithm("anbdo-multiq"), np.zeros(10))
+
+
+# ----------------------------------------------------------------------------------------------
+# decimated diagnostics
+def test_log_interval_decimates_the_logs():
+    plant = synthetic_plant(_White(1e-4))
+    n = 2401
+    y_ext = external_output(plant, tone(67.0, n, k_on=400), plant.noise.sample(n, 5, "x"))
+    full = make_algorithm("anbdo-multiq", inverse="ls")
+    sparse = make_algorithm("anbdo-multiq", inverse="ls", log_interval=10)
+    r_full, r_sparse = simulate(plant, full, y_ext), simulate(plant, sparse, y_ext)
+    np.testing.assert_array_equal(r_full.y, r_sparse.y)      # the loop does not change
+    a, b = full.info(), sparse.info()
+    assert a["log_interval"] == 1 and b["log_interval"] == 10
+    assert a["freq_hz"].shape == (n, 1) and b["freq_hz"].shape == (241, 1)
+    for key in ("freq_hz", "theta", "stage", "lambda", "detected", "gate", "tracking", "alpha_q", "drift_hz_s"):
+        np.testing.assert_array_equal(b[key], a[key][::10], err_msg=key)
+    assert b["n_switches"] == a["n_switches"] and np.array_equal(b["final_theta"], a["final_theta"])
+
+
+# ----------------------------------------------------------------------------------------------
+# more tones
+@pytest.mark.parametrize("name", ["anbdo-multiq", "anbdo-directq"])
+@pytest.mark.parametrize("tones_hz", [[60.0, 130.0, 210.0, 300.0], [55.0, 110.0, 170.0, 240.0, 310.0],
+                                      [50.0, 100.0, 150.0, 200.0, 250.0, 310.0]])
+def test_four_to_six_tones_identified_and_notched(name, tones_hz):
+    """n = 4..6 (the project's n_defaults) on a synthetic plant with a wide band (40-340 Hz):
+    every tone is identified and notched."""
+    plant = synthetic_plant(_White(1e-5), band_hz=(40.0, 340.0), search_band_hz=(30.0, 360.0))
+    n = 9600
+    x = sum(tone(f, n, k_on=800) for f in tones_hz)
+    y_ext = external_output(plant, x, plant.noise.sample(n, 7, "x"))
+    alg = make_algorithm(name, n=len(tones_hz), inverse="ls")
+    res = simulate(plant, alg, y_ext)
+    np.testing.assert_allclose(alg.info()["final_freq_hz"], tones_hz, atol=0.01)
+    tail = slice(n - 3200, n)
+    att_db = [20 * np.log10(amplitude_at(y_ext[tail], f) / amplitude_at(res.y[tail], f)) for f in tones_hz]
+    assert min(att_db) > 60.0, att_db
+
+
+# ----------------------------------------------------------------------------------------------
+# a plant with a baseline controller and an integrating G: the 2.5 kHz test stage
+@pytest.mark.parametrize("name", ["anbdo-directq", "anbdo-multiq"])
+@pytest.mark.parametrize("f_hz", [30.0, 55.0, 80.0])
+def test_test_stage_rejects_an_input_force_tone(name, f_hz):
+    """1 N at the plant input from t = 1 s: stable, no saturation, and the residual drops to
+    the sensor-noise floor. Measured (GIPSA GA definition, last 3 s of 8 s; DA with NFFT 2048):
+    GA 93.1-112.0 dB and DA 113.0-133.3 dB for 30-80 Hz; thresholds just under."""
+    from benchmark import metrics
+    from benchmark.algorithms.baseline import Baseline
+    from benchmark.simulate import loop_inputs
+
+    plant = load_plant("test-stage")
+    fs, t_end = plant.fs, 8.0
+    k = np.arange(int(t_end * fs))
+    force = np.where(k >= fs, np.sin(2 * np.pi * f_hz * k / fs), 0.0)
+    inputs = loop_inputs(plant, force, plant.noise.sample(k.size, 0, f"stage-{f_hz}"))
+    base = simulate(plant, Baseline(), inputs)
+    alg = make_algorithm(name)
+    res = simulate(plant, alg, inputs)
+    assert res.diverged_at == -1 and np.all(np.abs(res.u) < plant.input_limit)
+    assert alg.info()["max_abs_a"] < 1.1                       # about the 1 N tone, no overshoot
+    assert abs(alg.info()["final_freq_hz"][0] - f_hz) < 1e-3
+    ga = metrics.global_attenuation(base.y, res.y, fs, t_off=t_end, window_s=3.0)
+    da = metrics.disturbance_attenuation(base.y, res.y, fs, [f_hz], window=(t_end - 3.0, t_end), nfft=2048)[0]
+    assert ga > 90.0 and da > 110.0, (ga, da)
+
+
+def test_test_stage_three_tones():
+    """Three tones on the test stage (regressor conditioning ~3e-10: the raised covariance bound)."""
+    from benchmark.algorithms.baseline import Baseline
+    from benchmark.simulate import loop_inputs
+
+    plant = load_plant("test-stage")
+    fs = plant.fs
+    k = np.arange(int(10 * fs))
+    tones_hz = (25.0, 50.0, 85.0)
+    force = sum(np.where(k >= fs, np.sin(2 * np.pi * f * k / fs), 0.0) for f in tones_hz)
+    inputs = loop_inputs(plant, force, plant.noise.sample(k.size, 0, "three"))
+    base = simulate(plant, Baseline(), inputs)
+    alg = make_algorithm("anbdo-directq", n=3)
+    res = simulate(plant, alg, inputs)
+    np.testing.assert_allclose(alg.info()["final_freq_hz"], tones_hz, atol=1e-3)
+    tail = slice(k.size - int(3 * fs), k.size)
+    assert 10 * np.log10(np.sum(base.y[tail] ** 2) / np.sum(res.y[tail] ** 2)) > 60.0

@@ -657,3 +657,88 @@ def test_property_adaptive_sos_notches(w, alpha, m):
     sos = qf.q_sos_from_params(qf.params_from_frequencies(w), alpha, m, design="direct")
     assert np.all(np.abs(np.concatenate([np.roots(r[3:]) for r in sos])) < 1.0)
     assert notch_error(qf.sos_to_blocks(sos), m, w) < 1e-8
+
+
+# --------------------------------------------------------------------------
+# per-tone damping, FIR zeros at Nyquist and the observer's cascade form
+# --------------------------------------------------------------------------
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_per_tone_alpha_designs_notch_with_poles_at_each_alpha(n):
+    rng = np.random.default_rng(500 + n)
+    w = random_tones(rng, n, spacing=0.1)
+    aq = rng.uniform(0.85, 0.98, n)
+    for blocks, m in ((qf.multi_q_blocks(w, aq, 2, 1), 2), (qf.direct_q_blocks(w, aq, 3), 3),
+                      (qf.q1_blocks(w, aq), 1)):
+        assert notch_error(blocks, m, w) < NOTCH_TOL
+        radii = np.sort(np.abs(qf.blocks_poles(blocks)))
+        np.testing.assert_allclose(np.unique(np.round(radii, 12)), np.unique(np.round(aq, 12)), rtol=1e-12)
+    # Q0 = 1 - k0 A / A_Q with k0 = prod alpha_i: unit gain at every tone
+    np.testing.assert_allclose(qf.freq_response_blocks(qf.q0_blocks(w, aq), w), 1.0, atol=1e-10)
+    b0, a_q = qf.q0_filter(w, aq)
+    assert_same_poly(b0, a_q - np.prod(aq) * qf.disturbance_polynomial(w), rtol=1e-12)
+    # direct-Q per tone: 1 - z^-m Q = K A / A_Q exactly as polynomials
+    b, a_q = qf.direct_q(w, aq, 3)
+    s_b, _ = qf.sensitivity_factor(b, a_q, 3)
+    assert_same_poly(s_b, np.convolve(qf.direct_q_k(w, aq, 3), qf.disturbance_polynomial(w)), rtol=1e-12)
+
+
+@pytest.mark.parametrize("w, alpha, m", CASES[:12], ids=CASES_ID[:12])
+def test_equal_per_tone_alphas_are_the_shared_design(w, alpha, m):
+    grid = np.linspace(0.01, 3.13, 211)
+    aq = np.full(w.size, alpha)
+    for shared, per_tone in ((qf.multi_q_blocks(w, alpha, m, 1), qf.multi_q_blocks(w, aq, m, 1)),
+                             (qf.direct_q_blocks(w, alpha, m), qf.direct_q_blocks(w, aq, m))):
+        np.testing.assert_allclose(qf.freq_response_blocks(per_tone, grid), qf.freq_response_blocks(shared, grid),
+                                   rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("nz", [1, 2, 3])
+@pytest.mark.parametrize("w, alpha, m", CASES[:9], ids=CASES_ID[:9])
+def test_fir_nyquist_zeros_keep_the_notch(w, alpha, m, nz):
+    b, a = qf.fir_q(w, m, nyquist_zeros=nz)
+    assert b.size == 2 * w.size + nz and a.tolist() == [1.0]
+    assert notch_error(qf.fir_q_blocks(w, m, nyquist_zeros=nz), m, w) < NOTCH_TOL
+    # Q and its first nz - 1 derivatives in v = z^-1 vanish at v = -1 (zeros at z = -1)
+    poly = np.polynomial.Polynomial(b)
+    for d in range(nz):
+        assert abs(poly.deriv(d)(-1.0)) < 1e-9 * np.sum(np.abs(b)) * (b.size ** d)
+    # without them it is the minimal FIR Q
+    np.testing.assert_array_equal(qf.fir_q(w, m, nyquist_zeros=0)[0], qf.fir_q(w, m)[0])
+
+
+@pytest.mark.parametrize("design", ["multi", "direct", "fir"])
+def test_q_cascade_is_the_design(design):
+    """The observer's cascade form (one numerator per block over the per-tone sections)."""
+    w, alpha, m = np.array([0.45, 1.3, 2.2]), 0.97, 2
+    qnum, qden, k = qf.q_cascade(w, alpha, m, design, q0_blocks=1, nyquist_zeros=2)
+    grid = np.linspace(0.0, np.pi, 301)
+    blocks = {"multi": lambda: qf.multi_q_blocks(w, alpha, m, 1), "direct": lambda: qf.direct_q_blocks(w, alpha, m),
+              "fir": lambda: qf.fir_q_blocks(w, m, nyquist_zeros=2)}[design]()
+    np.testing.assert_allclose(qf.q_cascade_response(qnum, qden, grid, iir=design != "fir"),
+                               qf.freq_response_blocks(blocks, grid), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(qden, [[-2 * alpha * np.cos(wi), alpha ** 2] for wi in w], rtol=1e-15)
+    if design == "multi":
+        assert qnum.shape == (m + 1, 2 * w.size + 1) and k.size == 0
+        np.testing.assert_array_equal(qnum[0, : 2 * w.size], qf.q1_filter(w, alpha)[0])
+        np.testing.assert_array_equal(qnum[m], qf.q0_filter(w, alpha)[0])
+    elif design == "direct":
+        np.testing.assert_array_equal(qnum[0, : 2 * w.size], qf.direct_q(w, alpha, m)[0])
+        np.testing.assert_array_equal(k, qf.direct_q_k(w, alpha, m))
+    else:
+        np.testing.assert_array_equal(qnum[0, : 2 * w.size + 2], qf.fir_q(w, m, nyquist_zeros=2)[0])
+    # batches of filters evaluate at once
+    both = qf.q_cascade_response(np.stack([qnum, qnum]), np.stack([qden, qden]), grid, iir=design != "fir")
+    assert both.shape == (2, grid.size)
+
+
+@pytest.mark.parametrize("call, word", [
+    (lambda: qf.q_cascade([0.5], 0.9, 0), "m"),
+    (lambda: qf.q_cascade([0.5], 0.9, 2, design="iir"), "design"),
+    (lambda: qf.q_cascade([0.5, 1.0], [0.9], 2), "alpha"),
+    (lambda: qf.multi_q_blocks([0.5, 1.0], [0.9, 1.2], 2), "alpha"),
+    (lambda: qf.fir_q([0.5], 2, nyquist_zeros=-1), "nyquist_zeros"),
+])
+def test_cascade_and_per_tone_inputs_raise_named_value_error(call, word):
+    with pytest.raises(ValueError) as exc:
+        call()
+    assert word in str(exc.value) and "\n" not in str(exc.value)

@@ -9,17 +9,29 @@ sections II, IV-VI; IJACSP 2015, eqs. 14-37)::
     a(k) = -c(k)                             u = -C y - c
 
 The disturbance polynomial ``A = prod(1 - 2 cos w_i z^-1 + z^-2)`` is identified from
-``w = BP (1/(1 + G_n C)) (y - G_n u)`` by RLS (eqs. 24-26), the output-error PAA with a
-fixed compensator (eqs. 27-29) or both (two-stage, automatic switching, automatic
-restart on a jump of the prediction error). Three Q designs are registered:
+``w = BP (1/(1 + G_n C)) (y - G_n u)`` (computed as ``BP (y - T_a a)``,
+``T_a = G_n/(1 + G_n C)``, when the plant has a baseline controller) by RLS (eqs. 24-26),
+the output-error PAA with a fixed compensator (eqs. 27-29) or both (two-stage, automatic
+switching, automatic restart on a jump of the prediction error). Three Q designs are
+registered:
 
 * ``anbdo-multiq``: ``Q = Q1^m Q0^q0_blocks``, the benchmark entry with one Q0 block as in the
   paper (``q0_blocks=0`` selects its own narrower alphas, see ``ANBDOMultiQ``);
 * ``anbdo-directq``: ``Q = B_Q / A(alpha z^-1)`` from the Diophantine equation;
 * ``anbdo-fir``: the FIR internal-model Q (no damping, amplifies noise: waterbed).
 
-The per-sample recursion is one numba function,
-:func:`benchmark.algorithms._anbdo_kernels.anbdo_step`.
+No plant constant is built in: the band-pass prefilter, the projection interval, the
+initial tones, the switch test's tolerance, the alpha table's range and the inverse's
+weights follow the plant's ``band_hz`` and ``search_band_hz`` (``LoopContext``) at build
+time; the parameters ``prefilter_lo_hz``, ``prefilter_hi_hz``, ``band_lo_hz``,
+``band_hi_hz`` and ``init_hz`` override them (0 / empty: from the plant), and after
+:meth:`ANBDOBase.build` ``params`` holds the values used (the runner records ``params``
+after the run), as it does for ``f_max`` (raised when the regressor of the plant's band
+needs a larger adaptation gain, :meth:`ANBDOBase.covariance_bound`).
+
+The per-sample recursion is one numba function of a named state,
+:func:`benchmark.algorithms._anbdo_kernels.anbdo_step`, made of one compiled function
+per stage; the Q coefficients come from :func:`benchmark.qfilter.q_coefficients`.
 """
 from __future__ import annotations
 
@@ -31,6 +43,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
+from .. import qfilter
 from ..errors import ConfigError
 from ..inverse import design_nominal_inverse
 from ..lti import DiscreteTF, sos_from_tf, sos_from_zpk
@@ -50,15 +63,15 @@ def _key(arr) -> tuple:
 
 @functools.lru_cache(maxsize=64)
 def _inverse_cached(b: tuple, a: tuple, fs: float, m: int, method: str, inverse_file: str,
-                    dc_leak: float) -> tuple[np.ndarray, int, str]:
+                    dc_leak: float, band_hz: tuple[float, float]) -> tuple[np.ndarray, int, str]:
     b_arr, a_arr = np.array(b), np.array(a)
     if inverse_file:
         return _inverse_from_file(inverse_file, fs, dc_leak)
     if method == "hinf":  # eq. 7 of the 2013 seed, benchmark.inverse
-        design = design_nominal_inverse(b_arr, a_arr, fs, m=m)
+        design = design_nominal_inverse(b_arr, a_arr, fs, m=m, band_hz=band_hz)
         return np.ascontiguousarray(np.atleast_2d(np.asarray(design.sos, dtype=float))), 0, "hinf"
     if method == "ls":  # least-squares FIR inverse (kept for comparison)
-        sos, delay = K.ls_inverse_sos(b_arr, a_arr, fs, m)
+        sos, delay = K.ls_inverse_sos(b_arr, a_arr, fs, m, band_hz=band_hz)
         return sos, delay, "ls"
     raise ConfigError("algorithm anbdo", "inverse", f"'hinf' or 'ls', got {method!r}")
 
@@ -83,20 +96,31 @@ def _inverse_from_file(path: str, fs: float, dc_leak: float) -> tuple[np.ndarray
 
 
 def nominal_inverse(nominal: DiscreteTF, m: int, method: str = "hinf", inverse_file: str = "",
-                    dc_leak: float = 0.01) -> tuple[np.ndarray, int, str]:
-    """Sections, delay and origin label of the nominal inverse ``M`` of ``nominal``."""
+                    dc_leak: float = 0.01, *, band_hz: tuple[float, float]) -> tuple[np.ndarray, int, str]:
+    """Sections, delay and origin label of the nominal inverse ``M`` of ``nominal``.
+
+    ``band_hz`` is the disturbance band where ``M G_n ~ z^-m`` is sought (the weights of
+    :func:`benchmark.inverse.design_nominal_inverse` derive from it).
+    """
     return _inverse_cached(_key(nominal.b), _key(nominal.a), float(nominal.fs), int(m), method,
-                           str(inverse_file), float(dc_leak))
+                           str(inverse_file), float(dc_leak), (float(band_hz[0]), float(band_hz[1])))
 
 
 @functools.lru_cache(maxsize=64)
-def _sensitivity_sos(gb: tuple, ga: tuple, cb: tuple, ca: tuple) -> np.ndarray:
-    """Sections of the nominal ``1/(1 + G C) = A S / (A S + B R)``."""
+def _loop_path_sos(gb: tuple, ga: tuple, cb: tuple, ca: tuple) -> np.ndarray:
+    """Sections of ``T_a = G_n / (1 + G_n C) = B S / (A S + B R)`` from ``a(k-1)``.
+
+    ``G_n = B/A`` (``B`` holds the delay), ``C = R/S``: the path from the algorithm's
+    contribution ``a`` to ``y`` in the loop ``u = -C y + a``; its poles are the closed-loop
+    poles, stable even when ``G_n`` integrates.
+    """
     a, b, r, s = map(np.array, (ga, gb, cb, ca))
-    num = np.convolve(a, s)
+    num = np.convolve(b, s)
     den = np.polyadd(np.convolve(a, s)[::-1], np.convolve(b, r)[::-1])[::-1]
     delay, sos = sos_from_tf(num, den)
-    return np.ascontiguousarray(K.with_delay(sos, delay))
+    if delay < 1:
+        raise ConfigError("algorithm anbdo", "nominal model", "a strictly proper nominal model")
+    return np.ascontiguousarray(K.with_delay(sos, delay - 1))
 
 
 @functools.lru_cache(maxsize=64)
@@ -106,28 +130,15 @@ def _prefilter_sos(lo: float, hi: float, order: int, fs: float) -> np.ndarray:
     return np.ascontiguousarray(signal.butter(order, [lo, hi], btype="bandpass", fs=fs, output="sos"))
 
 
-def _single_tone_q(zi: np.ndarray, f_hz: float, alphas: np.ndarray, fs: float, m: int, nq0: int,
-                   design: str) -> np.ndarray:
-    """Frequency responses (rows: ``alphas``) of the one-tone Q at ``f_hz`` on ``zi = e^-jw``."""
-    x = 2.0 * math.cos(2.0 * math.pi * f_hz / fs)
-    a = alphas[:, None]
-    A = 1.0 - x * zi + zi * zi
-    AQ = 1.0 - a * x * zi + a * a * zi * zi
-    notch = A / AQ
-    if design == "direct":       # 1 - z^-m Q = K A / A_Q with K = [A_Q / A]_m (FIR)
-        t = np.stack([np.ones_like(alphas), -alphas * x, alphas * alphas], axis=1)
-        k = np.zeros((alphas.size, m))
-        for j in range(m):
-            acc = t[:, j] if j <= 2 else 0.0
-            if j >= 1:
-                acc = acc + x * k[:, j - 1]
-            if j >= 2:
-                acc = acc - k[:, j - 2]
-            k[:, j] = acc
-        kz = sum(k[:, j:j + 1] * zi ** j for j in range(m))
-        return (1.0 - kz * notch) / zi ** m
-    q1 = (1.0 - notch) / zi
-    return q1 ** m * (1.0 - a * notch) ** nq0
+def _single_tone_q(f_hz: float, alphas: np.ndarray, fs: float, m: int, nq0: int, design: str,
+                   w: np.ndarray) -> np.ndarray:
+    """Frequency responses (rows: ``alphas``) on ``w`` (rad/sample) of the observer's one-tone Q
+    at ``f_hz`` (its per-tone coefficients, :func:`benchmark.qfilter.q_cascade`)."""
+    tone = [2.0 * math.pi * f_hz / fs]
+    cascades = [qfilter.q_cascade(tone, [float(a)], m, design, q0_blocks=nq0)[:2] for a in alphas]
+    qnum = np.stack([c[0] for c in cascades])
+    qden = np.stack([c[1] for c in cascades])
+    return qfilter.q_cascade_response(qnum, qden, w, iir=design != "fir")
 
 
 @functools.lru_cache(maxsize=64)
@@ -146,7 +157,7 @@ def _alpha_table_cached(gb, ga, fs, msos, m_delay, cb, ca, m, nq0, design, alpha
     freqs = np.arange(f_lo, f_hi + 0.5 * df, df)
     peak_db = np.empty((freqs.size, n_a))
     for j, f in enumerate(freqs):
-        q = _single_tone_q(zi, float(f), alphas, fs, m, nq0, design)
+        q = _single_tone_q(float(f), alphas, fs, m, nq0, design, w)
         s = (1.0 - zi ** m * q) / (base + q * delta)
         peak_db[j] = 20.0 * np.log10(np.max(np.abs(s), axis=1))
     tab = np.empty(freqs.size)
@@ -167,20 +178,23 @@ def _alpha_table_cached(gb, ga, fs, msos, m_delay, cb, ca, m, nq0, design, alpha
 
 def alpha_table(nominal: DiscreteTF, controller: DiscreteTF, m_sos: np.ndarray, m_delay: int, *, m: int = 2,
                 q0_blocks: int = 1, design: str = "multi", alpha_min: float = 0.88, alpha_max: float = 0.93,
-                s_max_db: float = 4.0, f_lo: float = 40.0, f_hi: float = 110.0, df: float = 0.5,
+                s_max_db: float = 4.0, f_lo: float, f_hi: float, df: float = 0.5,
                 n_w: int = 4000) -> tuple[float, float, np.ndarray]:
     """Per-tone damping ``alpha(f)`` of the Q filter from the nominal model (build time).
 
-    For each tone frequency ``f`` of the grid and each ``alpha`` in ``[alpha_min, alpha_max]``
-    the nominal sensitivity of Fig. 2 with the one-tone Q of that tone,
+    For each tone frequency ``f`` of the grid ``f_lo .. f_hi`` (the observer passes its
+    projection band, the plant's ``search_band_hz`` by default) and each ``alpha`` in
+    ``[alpha_min, alpha_max]`` the nominal sensitivity of Fig. 2 with the one-tone Q of
+    that tone (the coefficients the observer runs, :func:`benchmark.qfilter.q_cascade`),
     ``S = (1 - z^-m Q) / (1 + G_n C + Q Delta)``, ``Delta = M G_n - z^-m`` (eq. 2 and
     Theorem 1: the ``Q Delta`` term is what the model inverse leaves), is evaluated on
     ``0 < w < pi``; ``alpha(f)`` is the smallest ``alpha`` (widest notch) whose peak
     ``|S|`` stays below ``s_max_db`` (linear interpolation between the grid alphas;
     ``alpha_max`` where no alpha meets the bound). Where ``|Delta|`` is small around ``f``
     the bound is the waterbed of ``1 - z^-m Q`` alone and a wide notch is allowed; near
-    the 45.6 Hz and 98.5 Hz anti-resonances of the benchmark ``|Q Delta|`` grows with the
-    notch width and ``alpha`` goes to ``alpha_max``. Returns ``(f0, df, table)``.
+    the anti-resonances of the plant (45.6 Hz and 98.5 Hz on the GIPSA benchmark)
+    ``|Q Delta|`` grows with the notch width and ``alpha`` goes to ``alpha_max``.
+    Returns ``(f0, df, table)``.
     """
     f0, step, tab, _, _ = _alpha_table_cached(
         _key(nominal.b), _key(nominal.a), float(nominal.fs), _key(m_sos), int(m_delay),
@@ -189,7 +203,30 @@ def alpha_table(nominal: DiscreteTF, controller: DiscreteTF, m_sos: np.ndarray, 
     return f0, step, tab.copy()
 
 
-def _default_init_hz(n: int, lo: float = 50.0, hi: float = 95.0) -> tuple[float, ...]:
+def regressor_conditioning(tones_hz, fs: float) -> float:
+    """Smallest eigenvalue of the RLS regressor's covariance, normalised by ``E[w^2]``.
+
+    For ``w`` made of equal-power tones at ``tones_hz``, the regressor
+    ``phi = (w(k-1) + w(k-2n+1), ..., w(k-n+1) + w(k-n-1), w(k-n))`` of the mirror-symmetric
+    parameters has covariance ``R_ab = sum r(lag_a - lag_b)`` with
+    ``r(tau) = E[w(k) w(k-tau)] / E[w^2] = mean_i cos(omega_i tau)``. Its smallest eigenvalue
+    ``rho_min`` sets how much adaptation gain RLS needs in its least excited direction
+    (about ``(1 - lambda) / rho_min``, in units of ``1 / E[w^2]``): tones close together or
+    at a low frequency relative to ``fs`` make it small.
+    """
+    w = 2.0 * np.pi * np.asarray(tones_hz, dtype=float) / float(fs)
+    n = w.size
+    lags = [(i, 2 * n - i) for i in range(1, n)] + [(n,)]
+    cov = np.array([[sum(np.mean(np.cos(w * (a - b))) for a in la for b in lb) for lb in lags] for la in lags])
+    return float(np.linalg.eigvalsh(cov)[0])
+
+
+F_MAX_MARGIN = 10.0
+"""The covariance bound is at least this times the gain RLS needs (see ``ANBDOBase.build``)."""
+
+
+def _default_init_hz(n: int, lo: float, hi: float) -> tuple[float, ...]:
+    """``n`` initial tones at the centres of ``n`` equal parts of ``[lo, hi]`` (Hz)."""
     step = (hi - lo) / n
     return tuple(lo + step * (i + 0.5) for i in range(n))
 
@@ -216,9 +253,9 @@ class ANBDOBase(KernelAlgorithm):
         "q_update": 1,             # recompute Q every q_update samples
         "paa": "two-stage",        # 'rls', 'oe', 'two-stage'
         "adapt": True,             # False: Q fixed at init_hz
-        "init_hz": (),             # initial tones (default spread over 50-95 Hz)
-        "band_lo_hz": 40.0,        # projection band of the estimates
-        "band_hi_hz": 110.0,
+        "init_hz": (),             # initial tones (empty: spread over the plant's band_hz)
+        "band_lo_hz": 0.0,         # projection band of the estimates (0: the plant's search_band_hz)
+        "band_hi_hz": 0.0,
         "lambda0": 0.93,           # rule (i): start value after detection
         "lambda_low": 0.92,        # rule (ii): value after a restart
         "lambda_bar": 0.9995,      # steady-state value (rule iii: < 1)
@@ -230,9 +267,9 @@ class ANBDOBase(KernelAlgorithm):
         "compensator_rate": 0.0,   # OE compensator theta_c -> theta_hat per sample (0: fixed)
         "f0_rls": 1000.0,            # initial gains, in units of 1 / E[w^2]
         "f0_oe": 0.1,
-        "f_max": 1e6,
-        "prefilter_lo_hz": 50.0,   # band-pass on the adaptation signal (order 0: off)
-        "prefilter_hi_hz": 95.0,
+        "f_max": 1e6,              # bound on diag(F) (raised when the regressor needs more, build)
+        "prefilter_lo_hz": 0.0,    # band-pass on the adaptation signal (0: the plant's band_hz;
+        "prefilter_hi_hz": 0.0,    # order 0: off)
         "prefilter_order": 3,
         "detect": True,            # False: on from the end of warm-up
         "thr_on_db": 10.0,         # detection: fast energy above the noise floor
@@ -270,16 +307,33 @@ class ANBDOBase(KernelAlgorithm):
         "inverse_dc_leak": 0.01,   # poles of a file inverse at z ~ 1 moved to 1 - leak
     }
 
+    requires_nominal = True
+
     # Defaults that depend on the number of tones: a parameter not given explicitly
     # takes its value from here (narrower Q passbands and a sharper prefilter for more
     # tones, whose closer notches need a more robust loop and a less biased RLS start).
+    # n = 1..3 are tuned on the GIPSA levels; n = 4..6 are the project's choice, not
+    # tuned on a benchmark: the n = 3 settings with Q narrowed further as tones get
+    # closer (checked on a synthetic plant, tests/test_anbdo.py).
     n_defaults: dict[int, dict[str, Any]] = {
         1: {},
         2: {"alpha": 0.96, "prefilter_order": 8, "lambda_bar": 0.999, "f0_oe": 1000.0,
             "alpha_paa_start": 0.9},
         3: {"alpha": 0.97, "prefilter_order": 8, "lambda_bar": 0.999, "f0_oe": 1000.0,
             "alpha_paa_start": 0.9},
+        4: {"alpha": 0.975, "prefilter_order": 8, "lambda_bar": 0.999, "f0_oe": 1000.0,
+            "alpha_paa_start": 0.9},
+        5: {"alpha": 0.98, "prefilter_order": 8, "lambda_bar": 0.999, "f0_oe": 1000.0,
+            "alpha_paa_start": 0.9},
+        6: {"alpha": 0.98, "prefilter_order": 8, "lambda_bar": 0.999, "f0_oe": 1000.0,
+            "alpha_paa_start": 0.9},
     }
+    max_tones = 6
+    """Largest ``n`` accepted (the kernel's root map is general, ``n_defaults`` stop here)."""
+
+    def __init__(self, **params: Any):
+        super().__init__(**params)
+        self._requested = dict(self.params)     # before build() records what it resolved
 
     def derived_defaults(self, params: dict[str, Any]) -> dict[str, Any]:
         """The n-dependent defaults (``n_defaults``) of the parameters not given."""
@@ -289,8 +343,8 @@ class ANBDOBase(KernelAlgorithm):
         super().validate()
         p = self.params
         where = f"algorithm {self.name}"
-        if p["n"] not in (1, 2, 3):
-            raise ConfigError(where, "n", f"1, 2 or 3 tones, got {p['n']}")
+        if not (isinstance(p["n"], int) and 1 <= p["n"] <= self.max_tones):
+            raise ConfigError(where, "n", f"1 to {self.max_tones} tones, got {p['n']}")
         if p["m"] < 1:
             raise ConfigError(where, "m", f"m >= 1, got {p['m']}")
         if not 0.0 < p["alpha"] < 1.0:
@@ -309,8 +363,12 @@ class ANBDOBase(KernelAlgorithm):
             raise ConfigError(where, "q0_blocks", "q0_blocks >= 0 (multi-Q only)")
         if p["init_hz"] and len(p["init_hz"]) != p["n"]:
             raise ConfigError(where, "init_hz", f"{p['n']} frequencies, got {len(p['init_hz'])}")
-        if not 0 < p["band_lo_hz"] < p["band_hi_hz"]:
-            raise ConfigError(where, "band_lo_hz", "0 < band_lo_hz < band_hi_hz")
+        for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz")):
+            for key in (lo_key, hi_key):
+                if p[key] < 0.0:
+                    raise ConfigError(where, key, f"0 (from the plant) or a frequency > 0, got {p[key]}")
+            if p[lo_key] > 0.0 and p[hi_key] > 0.0 and not p[lo_key] < p[hi_key]:
+                raise ConfigError(where, lo_key, f"{lo_key} < {hi_key}, got {p[lo_key]} >= {p[hi_key]}")
         for key in ("lambda0", "lambda_low", "lambda_bar", "lambda_rate", "lambda_track", "alpha_paa_start",
                     "alpha_paa_end", "alpha_paa_rate"):
             if not 0.0 < p[key] <= 1.0:
@@ -324,26 +382,87 @@ class ANBDOBase(KernelAlgorithm):
         return (float(p["alpha_min"] or p["alpha"]), float(p["alpha_max"] or p["alpha"]))
 
     # ------------------------------------------------------------------------------------------
+    def plant_bands(self, context: LoopContext) -> dict[str, Any]:
+        """The band-dependent parameters in use on the plant of ``context``.
+
+        Each of ``prefilter_lo_hz``/``prefilter_hi_hz`` (default: the plant's ``band_hz``),
+        ``band_lo_hz``/``band_hi_hz`` (the projection interval, default: the plant's
+        ``search_band_hz``) and ``init_hz`` (default: the centres of ``n`` equal parts of
+        ``band_hz``) is the value requested when it was given (nonzero), else the plant's.
+        """
+        req = self._requested
+        where = f"algorithm {self.name}"
+        band = tuple(float(v) for v in context.band_hz)
+        if not 0.0 < band[0] < band[1] < 0.5 * context.fs:
+            raise ConfigError(where, "band_hz", f"a disturbance band 0 < lo < hi < fs/2 from plant "
+                                                f"{context.plant or '?'}, got {band}")
+        search = tuple(float(v) for v in context.search_band_hz)
+        if not 0.0 < search[0] < search[1]:
+            search = band
+
+        def pick(key, plant_value):
+            return float(req[key]) if req[key] > 0.0 else plant_value
+
+        out = {"prefilter_lo_hz": pick("prefilter_lo_hz", band[0]),
+               "prefilter_hi_hz": pick("prefilter_hi_hz", band[1]),
+               "band_lo_hz": pick("band_lo_hz", search[0]),
+               "band_hi_hz": pick("band_hi_hz", search[1]),
+               "init_hz": tuple(req["init_hz"]) or _default_init_hz(int(req["n"]), *band)}
+        for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz")):
+            if not out[lo_key] < out[hi_key] < 0.5 * context.fs:
+                raise ConfigError(where, lo_key, f"{lo_key} < {hi_key} < fs/2 on plant {context.plant or '?'}, "
+                                                 f"got {out[lo_key]}, {out[hi_key]}")
+        return out
+
+    def covariance_bound(self, context: LoopContext) -> float:
+        """The bound on the diagonal of the adaptation gain ``F`` (times ``1 / E[w^2]``).
+
+        ``f_max`` as requested, raised when needed to ``F_MAX_MARGIN (1 - lambda_min) /
+        rho_min``: ten times the gain RLS needs with its fastest forgetting factor
+        (``lambda_min = min(lambda0, lambda_low)``) in the least excited direction of the
+        regressor for ``n`` tones at the initial frequencies (:func:`regressor_conditioning`).
+        The bound only stops the covariance winding up without excitation; at a high
+        sampling rate relative to the band (three tones on the 2.5 kHz test stage:
+        ``rho_min ~ 3e-10``) the default 1e6 would also stop RLS converging. On the GIPSA
+        benchmark (n <= 3) the requested 1e6 is the larger.
+        """
+        req = self._requested
+        rho = max(regressor_conditioning(self.params["init_hz"], context.fs), 1e-16)
+        lam_min = min(float(req["lambda0"]), float(req["lambda_low"]))
+        return max(float(req["f_max"]), F_MAX_MARGIN * (1.0 - lam_min) / rho)
+
     def build(self, context: LoopContext):
+        """Design the observer for the loop of ``context`` and return ``(anbdo_step, state)``.
+
+        The band-dependent parameters are resolved from the plant (:meth:`plant_bands`) and
+        written into ``params``, so the recorded parameters are the ones used.
+        """
+        self.params.update(self.plant_bands(context))
+        self.params["f_max"] = self.covariance_bound(context)
         p = self.params
         fs = float(context.fs)
         n, m = int(p["n"]), int(p["m"])
         nom = context.nominal
+        if nom is None:
+            raise ConfigError(f"algorithm {self.name}", "nominal model",
+                              f"a nominal model of the control path (plant {context.plant or '?'} gives none)")
+        band = tuple(float(v) for v in context.band_hz)
+        # the H-infinity inverse matches over the disturbance band (its weights derive from
+        # it); the least-squares one over the projection band, where a tone may go
+        inverse_band = band if p["inverse"] == "hinf" else (float(p["band_lo_hz"]), float(p["band_hi_hz"]))
         m_sos, m_delay, self.inverse_origin = nominal_inverse(nom, m, p["inverse"], p["inverse_file"],
-                                                              p["inverse_dc_leak"])
+                                                              p["inverse_dc_leak"], band_hz=inverse_band)
         m_sos_raw = m_sos
         m_sos = K.with_delay(m_sos, m_delay)
         g_sos = K.with_delay(nom.sos, nom.delay - 1)        # u(k-1) is the input
         dm_sos = K.delay_rows(m - 1)                         # u(k-1) -> u(k-m)
         ctrl = context.controller
-        s0_sos = (np.zeros((0, 6)) if ctrl.is_zero else
-                  _sensitivity_sos(_key(nom.b), _key(nom.a), _key(ctrl.b), _key(ctrl.a)))
+        ta_sos = None if ctrl.is_zero else _loop_path_sos(_key(nom.b), _key(nom.a), _key(ctrl.b), _key(ctrl.a))
         bp_sos = _prefilter_sos(float(p["prefilter_lo_hz"]), float(p["prefilter_hi_hz"]),
                                 int(p["prefilter_order"]), fs)
-        init = p["init_hz"] or _default_init_hz(n)
-        x0 = np.sort(2.0 * np.cos(2.0 * np.pi * np.asarray(init, float) / fs))[::-1].copy()
+        x0 = np.sort(2.0 * np.cos(2.0 * np.pi * np.asarray(p["init_hz"], float) / fs))[::-1].copy()
         theta0 = np.zeros(n)
-        K._theta_from_x(x0, n, theta0, np.zeros(2 * (2 * n + 1)))
+        K.theta_from_x(x0, n, theta0, np.zeros(2 * (2 * n + 1)))
         design = K.DESIGNS[self.design]
         nq0 = (int(p["q0_blocks"]) if self.design == "multi" else
                int(p.get("fir_nyquist_zeros", 0)) if self.design == "fir" else 0)
@@ -351,6 +470,9 @@ class ANBDOBase(KernelAlgorithm):
 
         def samples(key):
             return max(1, int(round(p[key] * fs)))
+
+        def ema(tau_key):
+            return 1.0 - math.exp(-1.0 / (p[tau_key] * fs))
 
         P = np.zeros(K.NP_FLOAT)
         P[K.P_ALPHA_Q] = p["alpha"]
@@ -367,28 +489,29 @@ class ANBDOBase(KernelAlgorithm):
         P[K.P_F0_RLS] = p["f0_rls"]
         P[K.P_F0_OE] = p["f0_oe"]
         P[K.P_F_MAX] = p["f_max"]
-        P[K.P_C_FAST] = 1.0 - math.exp(-1.0 / (p["tau_fast_s"] * fs))
-        P[K.P_C_FLOOR] = 1.0 - math.exp(-1.0 / (p["tau_floor_s"] * fs))
-        P[K.P_C_ERR] = 1.0 - math.exp(-1.0 / (p["tau_err_s"] * fs))
+        P[K.P_C_FAST] = ema("tau_fast_s")
+        P[K.P_C_FLOOR] = ema("tau_floor_s")
+        P[K.P_C_ERR] = ema("tau_err_s")
         P[K.P_THR_ON] = 10.0 ** (p["thr_on_db"] / 10.0)
         P[K.P_THR_OFF] = 10.0 ** (p["thr_off_db"] / 10.0)
         P[K.P_SWITCH_THR] = p["switch_thr"]
         P[K.P_RESTART_THR] = p["restart_thr"]
         P[K.P_GATE_STEP] = 1.0 / samples("gate_ramp_s")
         P[K.P_FS] = fs
-        P[K.P_C_SLOW] = 1.0 - math.exp(-1.0 / (p["tau_slow_s"] * fs))
-        w_mid = 2.0 * math.pi * 72.5 / fs
+        P[K.P_C_SLOW] = ema("tau_slow_s")
+        # switch_tol_hz as a tolerance on x = 2 cos(w) at the centre of the plant's band
+        w_mid = 2.0 * math.pi * (0.5 * (band[0] + band[1])) / fs
         P[K.P_X_TOL] = 2.0 * math.sin(w_mid) * 2.0 * math.pi * p["switch_tol_hz"] / fs
         P[K.P_JUMP] = p["restart_jump"]
         P[K.P_C_COMP] = p["compensator_rate"]
         P[K.P_LAMBDA_OE] = p["lambda_oe"]
-        P[K.P_C_JREF] = 1.0 - math.exp(-1.0 / (p["tau_jump_s"] * fs))
+        P[K.P_C_JREF] = ema("tau_jump_s")
         P[K.P_LAMBDA_TRACK] = p["lambda_track"]
         P[K.P_VEL_ON] = p["track_on_hz_s"]
         P[K.P_VEL_OFF] = p["track_off_hz_s"]
-        P[K.P_C_VEL] = 1.0 - math.exp(-1.0 / (p["tau_vel_s"] * fs))
+        P[K.P_C_VEL] = ema("tau_vel_s")
         P[K.P_LEAD] = p["track_lead_s"]
-        P[K.P_C_VEL_OFF] = 1.0 - math.exp(-1.0 / (p["tau_vel_off_s"] * fs))
+        P[K.P_C_VEL_OFF] = ema("tau_vel_off_s")
         PI = np.zeros(K.NP_INT, np.int64)
         PI[K.PI_N] = n
         PI[K.PI_M] = m
@@ -405,7 +528,8 @@ class ANBDOBase(KernelAlgorithm):
         PI[K.PI_HOLDOFF] = samples("holdoff_s")
         PI[K.PI_Q_UPDATE] = int(p["q_update"])
         PI[K.PI_DETECT] = int(bool(p["detect"]))
-        PI[K.PI_NLOG] = int(context.n_samples)
+        PI[K.PI_NLOG] = int(context.n_log)
+        PI[K.PI_LOG_INTERVAL] = int(context.log_interval)
         PI[K.PI_TRACK_ON] = int(round(p["track_on_s"] * fs))
         PI[K.PI_TRACK_OFF] = samples("track_off_s")
         PI[K.PI_PERSIST] = int(round(p["persist_s"] * fs))
@@ -421,38 +545,41 @@ class ANBDOBase(KernelAlgorithm):
             P[K.P_ATAB_DF] = df
             PI[K.PI_ATAB] = atab.size
             self.alpha_table = (f0 + df * np.arange(atab.size), atab.copy())
-        state = K.make_state(P=P, PI=PI, g_sos=g_sos, m_sos=m_sos, dm_sos=dm_sos, s0_sos=s0_sos,
-                             bp_sos=bp_sos, theta0=theta0, n_log=int(context.n_samples), atab=atab)
+        state = K.make_state(P=P, PI=PI, g_sos=g_sos, m_sos=m_sos, dm_sos=dm_sos, bp_sos=bp_sos,
+                             theta0=theta0, ta_sos=ta_sos, atab=atab)
         return K.anbdo_step, state
 
     # ------------------------------------------------------------------------------------------
-    def _field(self, name: str) -> np.ndarray:
-        return self._state[K.STATE_FIELDS.index(name)]
-
     def info(self) -> dict[str, np.ndarray]:
-        k = int(self._field("SI")[K.SI_K])
-        k = min(k, self._field("log_f").shape[0])
-        si = self._field("SI")
-        freq = self._field("log_f")[:k].copy()
+        """Diagnostics of the last run: logs (one row every ``log_interval`` samples) and counts.
+
+        Row ``j`` of the logs is sample ``j * log_interval``.
+        """
+        st = self._state
+        n = int(self.params["n"])
+        interval = int(st.PI[K.PI_LOG_INTERVAL])
+        rows = min(-(-int(st.SI[K.SI_K]) // interval), st.log_f.shape[0])
+        freq = st.log_f[:rows].copy()
         return {
             "freq_hz": freq,
-            "theta": self._field("log_th")[:k].copy(),
-            "stage": self._field("log_stage")[:k].copy(),     # 0 idle, 1 RLS, 2 OE
-            "lambda": self._field("log_lam")[:k].copy(),
-            "detected": self._field("log_det")[:k].copy(),
-            "gate": self._field("log_gate")[:k].copy(),
-            "tracking": self._field("log_trk")[:k, 0].copy(),   # rule (iii) active
-            "alpha_q": (self._field("log_trk")[:k, 2:].copy() if self.alpha_table is not None else
-                        np.full((k, int(self.params["n"])), float(self.params["alpha"]))),  # per tone
-            "drift_hz_s": self._field("log_trk")[:k, 1].copy(), # largest |d f_hat / dt|
-            "final_freq_hz": freq[-1].copy() if k else np.full(int(self.params["n"]), np.nan),
-            "final_theta": self._field("theta").copy(),
-            "n_detections": float(si[K.SI_N_DETECT]),
-            "n_switches": float(si[K.SI_N_SWITCH]),
-            "n_restarts": float(si[K.SI_N_RESTART]),
-            "n_projections": float(si[K.SI_N_PROJ]),
-            "n_tracking": float(si[K.SI_N_TRACK]),
-            "max_abs_a": float(self._field("S")[K.S_UMAX]),
+            "theta": st.log_th[:rows].copy(),
+            "stage": st.log_stage[:rows].copy(),     # 0 idle, 1 RLS, 2 OE
+            "lambda": st.log_lam[:rows].copy(),
+            "detected": st.log_det[:rows].copy(),
+            "gate": st.log_gate[:rows].copy(),
+            "tracking": st.log_tracking[:rows].copy(),   # rule (iii) active
+            "alpha_q": (st.log_alpha_q[:rows].copy() if self.alpha_table is not None else
+                        np.full((rows, n), float(self.params["alpha"]))),  # per tone
+            "drift_hz_s": st.log_drift[:rows].copy(),    # largest |d f_hat / dt|
+            "log_interval": interval,
+            "final_freq_hz": freq[-1].copy() if rows else np.full(n, np.nan),
+            "final_theta": st.theta.copy(),
+            "n_detections": float(st.SI[K.SI_N_DETECT]),
+            "n_switches": float(st.SI[K.SI_N_SWITCH]),
+            "n_restarts": float(st.SI[K.SI_N_RESTART]),
+            "n_projections": float(st.SI[K.SI_N_PROJ]),
+            "n_tracking": float(st.SI[K.SI_N_TRACK]),
+            "max_abs_a": float(st.S[K.S_UMAX]),
         }
 
 
