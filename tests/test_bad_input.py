@@ -205,10 +205,12 @@ def test_every_row_failed_exits_non_zero(tmp_path):
     suite = tmp_path / "long.toml"
     text = (REPO / "scenarios" / "level1.toml").read_text().replace('name = "level1"', 'name = "long"')
     suite.write_text(text.replace("duration = 30.0", "duration = 120.0"))  # longer than the noise record
-    env = {k: v for k, v in os.environ.items()}
-    env["ARB_GIPSA_DIR"] = str(REPO.parent / "shared" / "data" / "gipsa-active-suspension")
-    if not (Path(env["ARB_GIPSA_DIR"]) / "bruitbench.mat").is_file():
+    from conftest import official_dir
+
+    folder = official_dir()
+    if folder is None:
         pytest.skip("needs the official noise record (its length makes the failure)")
+    env = dict(os.environ, ARB_GIPSA_DIR=str(folder))
     r = subprocess.run([sys.executable, "-m", "benchmark", "run", str(suite), "--algorithm", "baseline",
                         "--no-traces", "--out", str(tmp_path)], cwd=REPO, capture_output=True, text=True,
                        env=env, timeout=300)
