@@ -458,7 +458,7 @@ def test_nominal_model_required_and_n_validated():
 
     assert ANBDOBase.requires_nominal
     for bad in (0, 7):
-        with pytest.raises(ConfigError, match="tones"):
+        with pytest.raises(ConfigError, match=r"field 'n': in \[1, 6\]"):
             make_algorithm("anbdo-directq", n=bad)
     assert make_algorithm("anbdo-multiq", n=6).params["alpha"] == 0.98
     g = DiscreteTF([0.0, 0.0, 0.5], [1.0], FS, "G")

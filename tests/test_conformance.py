@@ -79,6 +79,17 @@ def test_algorithm_protocol(name):
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
+def test_every_parameter_is_documented(name):
+    """Meaning, unit and range of every parameter (``list --params``); defaults are in range."""
+    cls = algorithm_class(name)
+    missing = sorted(set(cls.defaults) - set(cls.parameter_docs))
+    assert not missing, f"{name}: undocumented parameters {missing}"
+    for key, default in cls.defaults.items():
+        spec = cls.parameter_docs[key]
+        assert spec.doc and spec.violation(default) is None, (key, default, spec)
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
 def test_algorithm_runs_deterministically(name, plant, y_ext):
     a = simulate(plant, algorithm_class(name)(), y_ext, seed=5)
     b = simulate(plant, algorithm_class(name)(), y_ext, seed=5)

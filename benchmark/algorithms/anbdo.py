@@ -49,7 +49,7 @@ from ..inverse import design_nominal_inverse
 from ..lti import DiscreteTF, sos_from_tf, sos_from_zpk
 from ..registry import register_algorithm
 from . import _anbdo_kernels as K
-from .base import KernelAlgorithm, LoopContext
+from .base import KernelAlgorithm, LoopContext, Param
 
 __all__ = ["ANBDOBase", "ANBDOMultiQ", "ANBDODirectQ", "ANBDOFir", "nominal_inverse",
            "alpha_table", "frequency_bias_table", "format_bias_table"]
@@ -307,6 +307,91 @@ class ANBDOBase(KernelAlgorithm):
         "inverse_dc_leak": 0.01,   # poles of a file inverse at z ~ 1 moved to 1 - leak
     }
 
+
+    # Meaning, unit and accepted range of every parameter (refused up front when out of
+    # range; ``python -m benchmark list --params anbdo-multiq`` prints this table).
+    parameter_docs = {
+        "n": Param("number of tones identified and rejected", "", 1, 6),
+        "m": Param("delay compensated by Q (M G ~ z^-m)", "samples", 1, 10),
+        "alpha": Param("Q-filter damping shared by the tones (notch width: smaller is wider)", "", 0.0, 1.0,
+                       open_low=True, open_high=True),
+        "alpha_min": Param("per-tone damping table, lower end (0: = alpha)", "", 0.0, 1.0, open_high=True),
+        "alpha_max": Param("per-tone damping table, upper end (0: = alpha)", "", 0.0, 1.0, open_high=True),
+        "alpha_s_max_db": Param("per-tone table: largest nominal sensitivity peak allowed", "dB", 0.0, 20.0,
+                                open_low=True),
+        "alpha_table_df_hz": Param("per-tone table: frequency step", "Hz", 0.05, 5.0),
+        "q0_blocks": Param("Q0 blocks cascaded after Q1^m (multi-Q only)", "", 0, 4),
+        "q_gain": Param("static gain ahead of Q", "", 0.0, 1e9, open_low=True),
+        "q_update": Param("recompute Q every q_update samples", "samples", 1, 1000),
+        "paa": Param("adaptation: RLS, output-error, or RLS then OE", choices=("rls", "oe", "two-stage")),
+        "adapt": Param("adapt the frequencies (false: Q fixed at init_hz)"),
+        "init_hz": Param("initial tone frequencies (empty: spread over the plant's band)", "Hz", 0.0, None,
+                         open_low=True),
+        "band_lo_hz": Param("projection band of the estimates, low edge (0: the plant's search band)", "Hz",
+                            0.0, None),
+        "band_hi_hz": Param("projection band of the estimates, high edge (0: the plant's search band)", "Hz",
+                            0.0, None),
+        "lambda0": Param("forgetting factor after detection, rule (i)", "", 0.0, 1.0, open_low=True),
+        "lambda_low": Param("forgetting factor after a restart, rule (ii)", "", 0.0, 1.0, open_low=True),
+        "lambda_bar": Param("steady-state forgetting factor", "", 0.0, 1.0, open_low=True),
+        "lambda_rate": Param("lambda(k) = bar - rate (bar - lambda(k-1))", "", 0.0, 1.0, open_low=True),
+        "lambda_oe": Param("forgetting factor at the start of the OE stage (1: continue)", "", 0.0, 1.0,
+                           open_low=True),
+        "alpha_paa_start": Param("OE-PAA compensator alpha at its start", "", 0.0, 1.0, open_low=True),
+        "alpha_paa_end": Param("OE-PAA compensator alpha at the end", "", 0.0, 1.0, open_low=True),
+        "alpha_paa_rate": Param("OE alpha(k) = end - rate (end - alpha(k-1))", "", 0.0, 1.0, open_low=True),
+        "compensator_rate": Param("OE fixed compensator follows the estimate at this rate (0: fixed)",
+                                  "1/sample", 0.0, 1.0),
+        "f0_rls": Param("initial RLS gain, in units of 1 / E[w^2]", "", 0.0, 1e12, open_low=True),
+        "f0_oe": Param("initial OE gain, in units of 1 / E[w^2]", "", 0.0, 1e12, open_low=True),
+        "f_max": Param("bound on the gain matrix diagonal (raised at build when the regressor needs it)", "",
+                       0.0, 1e15, open_low=True),
+        "prefilter_lo_hz": Param("band-pass on the adaptation signal, low edge (0: the plant's band)", "Hz",
+                                 0.0, None),
+        "prefilter_hi_hz": Param("band-pass on the adaptation signal, high edge (0: the plant's band)", "Hz",
+                                 0.0, None),
+        "prefilter_order": Param("Butterworth order of that band-pass (0: off; above 12 its sections "
+                                 "lose the band to rounding)", "", 0, 12),
+        "detect": Param("detect onset and removal (false: on from the end of warm-up)"),
+        "thr_on_db": Param("detection: fast energy of w above the noise floor by", "dB", 0.0, 60.0, open_low=True),
+        "thr_off_db": Param("removal: fast energy of w below the floor plus", "dB", 0.0, 60.0, open_low=True),
+        "tau_fast_s": Param("time constant of the detection energy", "s", 0.0, 60.0, open_low=True),
+        "tau_floor_s": Param("time constant of the noise-floor estimate", "s", 0.0, 600.0, open_low=True),
+        "tau_err_s": Param("time constant of the prediction-error monitor", "s", 0.0, 60.0, open_low=True),
+        "warm_s": Param("warm-up before detection may start", "s", 0.0, 60.0),
+        "off_hold_s": Param("time below the removal threshold before removal", "s", 0.0, 60.0, open_low=True),
+        "gate_delay_s": Param("delay from detection to opening the gate of Q", "s", 0.0, 10.0),
+        "gate_ramp_s": Param("ramp of that gate from 0 to 1", "s", 0.0, 10.0, open_low=True),
+        "rls_min_s": Param("two-stage: least time in RLS before the OE switch", "s", 0.0, 60.0),
+        "rls_max_s": Param("two-stage: most time in RLS before a forced switch", "s", 0.0, 60.0, open_low=True),
+        "switch_thr": Param("switch to OE when E[e^2]/E[w^2] is below this ...", "", 0.0, 10.0, open_low=True),
+        "switch_tol_hz": Param("... and the tones moved less than this against their slow mean", "Hz", 0.0,
+                               100.0, open_low=True),
+        "restart_thr": Param("restart RLS when E[e^2]/E[w^2] exceeds this ...", "", 0.0, 10.0, open_low=True),
+        "restart_jump": Param("... and E[e^2] jumped above this many times its slow mean", "", 1.0, 1e6),
+        "tau_slow_s": Param("time constant of the tones' slow mean (switch test)", "s", 0.0, 60.0, open_low=True),
+        "tau_jump_s": Param("time constant of the slow error reference (restart test)", "s", 0.0, 60.0,
+                            open_low=True),
+        "holdoff_s": Param("time after a (re)start before the restart test", "s", 0.0, 60.0),
+        "lambda_track": Param("forgetting factor while the tones move continuously, rule (iii)", "", 0.0, 1.0,
+                              open_low=True),
+        "track_on_hz_s": Param("tracking on: estimates drift faster than", "Hz/s", 0.0, 1e4, open_low=True),
+        "track_off_hz_s": Param("tracking off: drift slower than", "Hz/s", 0.0, 1e4, open_low=True),
+        "track_on_s": Param("... for this long (0: rule (iii) off)", "s", 0.0, 60.0),
+        "track_off_s": Param("... for this long", "s", 0.0, 60.0, open_low=True),
+        "tau_vel_s": Param("time constant of the drift rate (tracking-on test)", "s", 0.0, 60.0, open_low=True),
+        "tau_vel_off_s": Param("time constant of the slower drift rate (tracking-off test)", "s", 0.0, 60.0,
+                               open_low=True),
+        "track_lead_s": Param("while tracking, Q is built at f_hat + lead * drift", "s", 0.0, 1.0),
+        "persist_s": Param("OE: restart after the error ratio stays above restart_thr this long (0: off)", "s",
+                           0.0, 60.0),
+        "inverse": Param("nominal inverse: eq. 7 H-infinity design, or least-squares FIR",
+                         choices=("hinf", "ls")),
+        "inverse_file": Param("a published inverse (.mat with numINVP/denINVP) instead of the design"),
+        "inverse_dc_leak": Param("poles of a file inverse at z ~ 1 moved to 1 - leak", "", 0.0, 0.5,
+                                 open_low=True),
+    }
+
     requires_nominal = True
 
     # Defaults that depend on the number of tones: a parameter not given explicitly
@@ -345,36 +430,16 @@ class ANBDOBase(KernelAlgorithm):
         where = f"algorithm {self.name}"
         if not (isinstance(p["n"], int) and 1 <= p["n"] <= self.max_tones):
             raise ConfigError(where, "n", f"1 to {self.max_tones} tones, got {p['n']}")
-        if p["m"] < 1:
-            raise ConfigError(where, "m", f"m >= 1, got {p['m']}")
-        if not 0.0 < p["alpha"] < 1.0:
-            raise ConfigError(where, "alpha", f"0 < alpha < 1, got {p['alpha']}")
-        for key in ("alpha_min", "alpha_max"):
-            if not 0.0 <= p[key] < 1.0:
-                raise ConfigError(where, key, f"0 (= alpha) or in (0, 1), got {p[key]}")
         lo, hi = self.alpha_range()
         if lo > hi:
             raise ConfigError(where, "alpha_min", f"alpha_min <= alpha_max, got {lo} > {hi}")
-        if p["alpha_table_df_hz"] <= 0.0:
-            raise ConfigError(where, "alpha_table_df_hz", f"> 0, got {p['alpha_table_df_hz']}")
-        if p["paa"] not in K.PAAS:
-            raise ConfigError(where, "paa", f"one of {', '.join(K.PAAS)}, got {p['paa']!r}")
-        if p["q0_blocks"] < 0 or (self.design != "multi" and p["q0_blocks"] != 0):
-            raise ConfigError(where, "q0_blocks", "q0_blocks >= 0 (multi-Q only)")
+        if self.design != "multi" and p["q0_blocks"] != 0:
+            raise ConfigError(where, "q0_blocks", f"0 (only the multi-Q design has Q0 blocks), got {p['q0_blocks']}")
         if p["init_hz"] and len(p["init_hz"]) != p["n"]:
             raise ConfigError(where, "init_hz", f"{p['n']} frequencies, got {len(p['init_hz'])}")
         for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz")):
-            for key in (lo_key, hi_key):
-                if p[key] < 0.0:
-                    raise ConfigError(where, key, f"0 (from the plant) or a frequency > 0, got {p[key]}")
             if p[lo_key] > 0.0 and p[hi_key] > 0.0 and not p[lo_key] < p[hi_key]:
                 raise ConfigError(where, lo_key, f"{lo_key} < {hi_key}, got {p[lo_key]} >= {p[hi_key]}")
-        for key in ("lambda0", "lambda_low", "lambda_bar", "lambda_rate", "lambda_track", "alpha_paa_start",
-                    "alpha_paa_end", "alpha_paa_rate"):
-            if not 0.0 < p[key] <= 1.0:
-                raise ConfigError(where, key, f"in (0, 1], got {p[key]}")
-        if p["q_update"] < 1:
-            raise ConfigError(where, "q_update", f">= 1, got {p['q_update']}")
 
     def alpha_range(self) -> tuple[float, float]:
         """``(alpha_min, alpha_max)`` of the per-tone damping (0 stands for ``alpha``)."""
@@ -640,6 +705,7 @@ class ANBDOFir(ANBDOBase):
     # |Q| grows to about +11 dB at Nyquist: with the inverse M the loop then oscillates
     # at 400 Hz and saturates; the notch at the tones is kept exactly)
     defaults = dict(ANBDOBase.defaults, q0_blocks=0, fir_nyquist_zeros=3)
+    parameter_docs = {"fir_nyquist_zeros": Param("zeros of the FIR Q at z = -1 (a low-pass Q)", "", 0, 6)}
 
 
 # ----------------------------------------------------------------------------------------------
