@@ -34,7 +34,7 @@ EXIT_FAILED_ROWS = 3
 """``run`` completed, but at least one row has an ``error``."""
 
 TERMINAL_COLUMNS = ["test_id", "algorithm_label", "ga_db", "ga_noise_only_db", "da_min_db", "ma_db",
-                    "ma_hz", "t_ratio", "us_per_sample", "error"]
+                    "ma_hz", "t_ratio", "health", "us_per_sample", "error"]
 
 
 def parse_params(items: list[str], algorithms: list[str]) -> dict[str, dict]:
@@ -148,6 +148,10 @@ def _cmd_run(args) -> int:
     meta = frame.iloc[0]
     print(f"\nplant {meta['plant']} (model: {meta['plant_model']}, noise: {meta['noise_source']}), seed {args.seed}")
     print(f"wrote {folder / 'summary.csv'}, {folder / 'summary.md'} and {folder / 'spec.json'}")
+    if "health" in frame:
+        unhealthy = int(frame["health"].isin(["saturated", "diverged"]).sum())
+        if unhealthy:
+            print(f"{unhealthy} run(s) not healthy (saturated or diverged); see the health column")
     failed = int((frame["error"] != "").sum())
     if failed:
         print(f"{failed} of {len(frame)} run(s) failed; see the error column (exit status {EXIT_FAILED_ROWS})")

@@ -330,3 +330,24 @@ def test_unbuildable_settings_are_one_refusal(tmp_path, plant, saturating):
         run_suite(short_suite(), [AlgorithmChoice("test-saturating", {"fail": True})], plant=plant, out=tmp_path,
                   progress=None)
     assert not (tmp_path / "short" / "runs").exists()
+
+
+def test_observer_with_a_huge_gain_is_flagged_saturated(tmp_path):
+    """``--param q_gain=1e6`` gave GA -75 dB as an ordinary row; it is now flagged."""
+    r = cli("run", "level1", "--algorithm", "anbdo-multiq", "--param", "q_gain=1e6", "--test", "step-70",
+            "--no-traces", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "1 run(s) not healthy (saturated or diverged)" in r.stdout
+    row = pd.read_csv(tmp_path / "level1" / "summary.csv").iloc[0]
+    assert row["health"] == "saturated" and row["saturated_pct"] > 10 and row["ga_db"] < -20
+
+
+def test_terminal_counter_shows_count_and_eta(capsys):
+    from benchmark.cli import _terminal_counter
+
+    show = _terminal_counter("level1")
+    show(0, 4)
+    show(2, 4)
+    show(4, 4)
+    err = capsys.readouterr().err
+    assert "level1: 0/4 runs" in err and "level1: 2/4 runs" in err and "ETA" in err and err.endswith("\n")
