@@ -351,3 +351,18 @@ def test_terminal_counter_shows_count_and_eta(capsys):
     show(4, 4)
     err = capsys.readouterr().err
     assert "level1: 0/4 runs" in err and "level1: 2/4 runs" in err and "ETA" in err and err.endswith("\n")
+
+
+@pytest.mark.parametrize("param, start", [
+    ("inverse=bad", "error: algorithm anbdo-multiq: field 'inverse': one of hinf, ls, got 'bad'"),
+    ("inverse_file=/nonexistent/inv.mat", "error: /nonexistent/inv.mat: field '(file)': file not found"),
+    ("prefilter_hi_hz=500", "error: algorithm anbdo-multiq: field 'prefilter_lo_hz': prefilter_lo_hz < "
+                            "prefilter_hi_hz < fs/2 on plant gipsa-active-suspension"),
+    ("prefilter_order=50", "error: algorithm anbdo-multiq: field 'prefilter_order': in [0, 12], got 50"),
+    ("alpha_table_df_hz=1e-6", "error: algorithm anbdo-multiq: field 'alpha_table_df_hz': in [0.05, 5] Hz"),
+    ("m=1000000", "error: algorithm anbdo-multiq: field 'm': in [1, 10] samples, got 1000000"),
+])
+def test_observer_settings_refused_before_the_sweep(tmp_path, param, start):
+    r = cli("run", "level1", "--algorithm", "anbdo-multiq", "--param", param, "--out", str(tmp_path))
+    one_line(r, start)
+    assert not (tmp_path / "level1" / "runs").exists()      # no error rows: one refusal
