@@ -35,8 +35,8 @@ from .plant import MovingAverageNoise, Plant
 from .registry import algorithm_class, algorithm_names, load_plant, plant_names
 from .results import atomic_write_text, write_json
 from .runner import AlgorithmChoice, effective_params
-from .scenarios import disturbance, load_suite
-from .simulate import closed_loop_kernel, external_output, simulate
+from .scenarios import disturbance, load_suite, suite_names
+from .simulate import LoopInputs, closed_loop_kernel, loop_inputs, simulate
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -45,13 +45,37 @@ REPO = Path(__file__).resolve().parents[1]
 # inputs
 def level_input(plant: Plant, level: int, seconds: float | None = None):
     """External output of the first simple-step test of ``level`` (optionally truncated)."""
-    suite = load_suite(f"level{level}")
-    test = next(t for t in suite.tests if t.kind == "simple_step")
+    return suite_input(plant, load_suite(f"level{level}"), seconds)
+
+
+def suite_input(plant: Plant, suite, seconds: float | None = None):
+    """Exogenous inputs (:class:`LoopInputs`) of the first simple-step (else first) test of ``suite``."""
+    test = next((t for t in suite.tests if t.kind == "simple_step"), suite.tests[0])
     p, _ = disturbance(test, plant.fs)
-    y_ext = external_output(plant, p, plant.noise.sample(p.size, 0, test.test_id))
-    if seconds is not None:
-        y_ext = y_ext[: int(seconds * plant.fs)]
-    return suite, y_ext
+    inputs = loop_inputs(plant, p, plant.noise.sample(p.size, 0, test.test_id))
+    if inputs.d_in is None:
+        y = inputs.y_ext
+        return suite, (y if seconds is None else y[: int(seconds * plant.fs)])
+    n = inputs.y_ext.size if seconds is None else int(seconds * plant.fs)
+    return suite, LoopInputs(inputs.y_ext[:n], inputs.d_in[:n])
+
+
+def plant_suites(plant: Plant) -> list:
+    """The suites written for ``plant`` (``[suite].plant``), by name: what its speed is measured on."""
+    out = []
+    for name in suite_names():
+        suite = load_suite(name)
+        if suite.plant == plant.name:
+            out.append(suite)
+    return out
+
+
+def _length(inputs) -> int:
+    return inputs.y_ext.size if isinstance(inputs, LoopInputs) else inputs.size
+
+
+def _head(inputs, n: int):
+    return LoopInputs(inputs.y_ext[:n], inputs.d_in[:n]) if isinstance(inputs, LoopInputs) else inputs[:n]
 
 
 def make(name: str, suite, **params):
@@ -65,7 +89,7 @@ def make(name: str, suite, **params):
 def time_compiled(plant: Plant, algorithm_factory, y_ext: np.ndarray, repeats: int = 3) -> dict:
     """Compile time, best-of-``repeats`` wall time and traced peak memory of a closed loop."""
     t0 = time.perf_counter()
-    simulate(plant, algorithm_factory(), y_ext[:16])
+    simulate(plant, algorithm_factory(), _head(y_ext, 16))
     compile_s = time.perf_counter() - t0
     walls = []
     for _ in range(repeats):
@@ -76,8 +100,8 @@ def time_compiled(plant: Plant, algorithm_factory, y_ext: np.ndarray, repeats: i
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     wall = min(walls)
-    sps = y_ext.size / wall
-    return {"samples": int(y_ext.size), "compile_s": compile_s, "wall_s": wall, "samples_per_s": sps,
+    sps = _length(y_ext) / wall
+    return {"samples": int(_length(y_ext)), "compile_s": compile_s, "wall_s": wall, "samples_per_s": sps,
             "us_per_sample": 1e6 / sps, "real_time_factor": sps / plant.fs,
             "peak_traced_mb": peak / 2**20, "diverged_at": int(result.diverged_at), "y": result.y}
 
@@ -94,6 +118,8 @@ def python_control_loop(plant: Plant, algorithm_factory, y_ext: np.ndarray) -> d
     """
     import control as ct
 
+    if isinstance(y_ext, LoopInputs):
+        raise NotImplementedError("the python-control reference loop has no input disturbance")
     algo = algorithm_factory()
     algo.reset(plant.loop_context(y_ext.size, 0))
     step_fn, state = algo.kernel()
@@ -138,13 +164,14 @@ def python_control_loop(plant: Plant, algorithm_factory, y_ext: np.ndarray) -> d
     return {"wall_s": wall, "us_per_sample": 1e6 * wall / y_ext.size, "y": np.asarray(resp.outputs).ravel()}
 
 
-def interpreted_us_per_sample(algorithm: str, level: int, samples: int, plant_data: str | None) -> float:
+def interpreted_us_per_sample(algorithm: str, suite: str, samples: int, plant_data: str | None,
+                              plant: str = "gipsa-active-suspension") -> float:
     """Run the same loop with numba's JIT disabled in a subprocess; mean us per sample."""
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     if plant_data:
         env["ARB_GIPSA_DIR"] = plant_data
     out = subprocess.run([sys.executable, "-m", "benchmark.perf", "--worker-interpreted", algorithm,
-                          "--level", str(level), "--samples", str(samples)], env=env, cwd=REPO,
+                          "--suite", suite, "--plant", plant, "--samples", str(samples)], env=env, cwd=REPO,
                          capture_output=True, text=True, timeout=1800)
     if out.returncode:
         raise RuntimeError(out.stderr.strip().splitlines()[-1] if out.stderr else "worker failed")
@@ -248,20 +275,25 @@ def run(out: Path, short_s: float = 1.0, plant_data: str | None = None, skip_sui
                                 "numba": numba.__version__, "cpu_count": os.cpu_count(),
                                 "platform": platform.platform()},
                     "closed_loop": [], "tones": [], "harmonics": []}
+    report["plants_without_suite"] = []
     for plant_name in plant_names():
         plant = load_plant(plant_name, plant_data)
+        suites = plant_suites(plant)
+        if not suites:   # nothing to measure it on (e.g. the test stage)
+            report["plants_without_suite"].append(plant_name)
+            continue
         for name in algorithm_names():
-            level = 3 if name != "baseline" else 1
-            suite, y_ext = level_input(plant, level)
+            suite = suites[-1] if name != "baseline" else suites[0]   # GIPSA: level 3 (level 1 for baseline)
+            suite, y_ext = suite_input(plant, suite)
             factory = lambda: make(name, suite)  # noqa: E731
             row = {"plant": plant_name, "plant_model": plant.model_source, "algorithm": name,
-                   "level": level, "fs_hz": plant.fs}
+                   "level": suite.name, "fs_hz": plant.fs}
             full = time_compiled(plant, factory, y_ext)
             full.pop("y")
             row.update(full)
-            short = y_ext[: int(short_s * plant.fs)]
+            short = _head(y_ext, int(short_s * plant.fs))
             short_c = time_compiled(plant, factory, short)
-            row["short_samples"] = int(short.size)
+            row["short_samples"] = int(_length(short))
             row["short_us_per_sample"] = short_c["us_per_sample"]
             try:
                 pc = python_control_loop(plant, factory, short)
@@ -272,7 +304,7 @@ def run(out: Path, short_s: float = 1.0, plant_data: str | None = None, skip_sui
                 row["python_control_error"] = f"{type(exc).__name__}: {exc}"
             if not skip_interpreted:
                 try:
-                    us = interpreted_us_per_sample(name, level, short.size, plant_data)
+                    us = interpreted_us_per_sample(name, suite.name, _length(short), plant_data, plant_name)
                     row["interpreted_us_per_sample"] = us
                     row["speedup_vs_interpreted"] = us / short_c["us_per_sample"]
                 except Exception as exc:
@@ -283,10 +315,11 @@ def run(out: Path, short_s: float = 1.0, plant_data: str | None = None, skip_sui
                   f"vs python-control, x{row.get('speedup_vs_interpreted', float('nan')):.0f} vs interpreted",
                   flush=True)
         if "anbdo-multiq" in algorithm_names():
-            for level in (1, 2, 3):
-                suite, y_ext = level_input(plant, level)
+            for suite in suites:
+                suite, y_ext = suite_input(plant, suite)
                 r = time_compiled(plant, lambda: make("anbdo-multiq", suite), y_ext)
-                report["tones"].append({"plant": plant_name, "algorithm": "anbdo-multiq", "tones": level,
+                tones = len(next((t for t in suite.tests if t.kind == "simple_step"), suite.tests[0]).da_tones_hz)
+                report["tones"].append({"plant": plant_name, "algorithm": "anbdo-multiq", "tones": tones,
                                         "samples_per_s": r["samples_per_s"], "us_per_sample": r["us_per_sample"]})
     hdd = synthetic_hdd_plant()
     for h in (1, 2, 4, 8, 16, 29, 58, 116, 174):
@@ -314,7 +347,7 @@ def markdown(report: dict) -> str:
         return "-" if v is None else (f"{v:,.{d}f}" if isinstance(v, float) else str(v))
     lines = ["# arb-bench speed", "", f"Machine: {report['machine']}", "",
              "## Closed loop (compiled), per plant and algorithm", "",
-             "| plant | model | algorithm | level | samples/s | real-time factor | us/sample | compile (s) | "
+             "| plant | model | algorithm | suite | samples/s | real-time factor | us/sample | compile (s) | "
              "peak traced (MB) | x vs interpreted | x vs python-control | max abs diff vs python-control |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in report["closed_loop"]:
@@ -337,14 +370,17 @@ def markdown(report: dict) -> str:
         lines += ["", "## Level runs (every registered algorithm, fresh, in subprocesses)", "",
                   "| run | wall (s) |", "|---|---|"]
         lines += [f"| {k} | {f(v) if isinstance(v, float) else v} |" for k, v in report["level_runs_wall_s"].items()]
+    if report.get("plants_without_suite"):
+        lines += ["", "Plants without a suite written for them (not measured): "
+                  + ", ".join(report["plants_without_suite"])]
     lines += ["", f"Peak RSS of the benchmark process: {report['peak_rss_mb']:.0f} MB", ""]
     return "\n".join(lines)
 
 
-def _worker_interpreted(algorithm: str, level: int, samples: int) -> None:
-    plant = load_plant()  # ARB_GIPSA_DIR (set by the parent) selects the official models
-    suite, y_ext = level_input(plant, level)
-    y_ext = y_ext[:samples]
+def _worker_interpreted(algorithm: str, suite_name: str, samples: int, plant_name: str) -> None:
+    plant = load_plant(plant_name)  # ARB_GIPSA_DIR (set by the parent) selects the official models
+    suite, y_ext = suite_input(plant, load_suite(suite_name))
+    y_ext = _head(y_ext, samples)
     result = simulate(plant, make(algorithm, suite), y_ext, compiled=False, raise_on_divergence=False)
     print(json.dumps({"us_per_sample": result.us_per_sample}))
 
@@ -357,11 +393,12 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-suites", action="store_true")
     parser.add_argument("--skip-interpreted", action="store_true")
     parser.add_argument("--worker-interpreted", metavar="ALGORITHM", help=argparse.SUPPRESS)
-    parser.add_argument("--level", type=int, default=1, help=argparse.SUPPRESS)
+    parser.add_argument("--suite", default="level1", help=argparse.SUPPRESS)
+    parser.add_argument("--plant", default="gipsa-active-suspension", help=argparse.SUPPRESS)
     parser.add_argument("--samples", type=int, default=800, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker_interpreted:
-        _worker_interpreted(args.worker_interpreted, args.level, args.samples)
+        _worker_interpreted(args.worker_interpreted, args.suite, args.samples, args.plant)
         return 0
     run(Path(args.out), args.short, args.plant_data, args.skip_suites, args.skip_interpreted)
     print(f"wrote {Path(args.out) / 'bench.json'} and {Path(args.out) / 'bench.md'}")
