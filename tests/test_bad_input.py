@@ -86,15 +86,20 @@ def test_out_read_only_as_root_is_reported(tmp_path, monkeypatch, plant):
         run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path / "x", progress=None)
 
 
-@pytest.mark.parametrize("damage", ["truncate_trace", "garbage_trace", "empty_list_record", "garbage_record"])
+@pytest.mark.parametrize("damage", ["unfinished_group", "missing_group", "empty_list_record", "garbage_record"])
 def test_damaged_leftovers_are_recomputed(tmp_path, plant, damage):
+    import h5py
+
     first = run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path, progress=None)
-    trace = tmp_path / "short" / "traces" / "baseline" / "step-70.npz"
+    store = tmp_path / "short" / "runs.h5"
     record = tmp_path / "short" / "runs" / "baseline" / "step-70.json"
-    if damage == "truncate_trace":
-        trace.write_bytes(trace.read_bytes()[:100])
-    elif damage == "garbage_trace":
-        trace.write_bytes(b"PK\x03\x04garbage")
+    group = f"runs/{plant.name}__short__step-70__baseline__s0"
+    if damage == "unfinished_group":      # a writer killed before the group's last attribute
+        with h5py.File(store, "a") as fh:
+            del fh[group].attrs["finished"]
+    elif damage == "missing_group":       # the row survived, its traces did not
+        with h5py.File(store, "a") as fh:
+            del fh[group]
     elif damage == "empty_list_record":
         record.write_text("[]")
     else:
@@ -104,6 +109,28 @@ def test_damaged_leftovers_are_recomputed(tmp_path, plant, damage):
     assert len(lines) == 1 and "step-70" in lines[0]        # only the damaged row is recomputed
     cols = ["test_id", "ga_db", "da_min_db", "ma_db"]
     pd.testing.assert_frame_equal(first[cols], again[cols])
+    with h5py.File(store, "r") as fh:
+        assert fh[group].attrs["finished"] == json.loads(record.read_text())["spec_key"]
+
+
+@pytest.mark.parametrize("damage", ["truncate_store", "garbage_store"])
+def test_unreadable_store_is_moved_aside(tmp_path, plant, damage, capsys):
+    first = run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path, progress=None)
+    store = tmp_path / "short" / "runs.h5"
+    data = store.read_bytes()
+    store.write_bytes(data[:1000] if damage == "truncate_store" else b"\x89HDF\r\n\x1a\n" + b"garbage" * 50)
+    lines = []
+    again = run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path, progress=lines.append)
+    assert len(lines) == 3                                   # every run's traces were in it: recomputed
+    err = capsys.readouterr().err
+    assert "unreadable trace store" in err and "moved aside to runs.h5.corrupt-" in err
+    aside = list((tmp_path / "short").glob("runs.h5.corrupt-*"))
+    assert len(aside) == 1 and aside[0].stat().st_size == (1000 if damage == "truncate_store" else 358)
+    cols = ["test_id", "ga_db", "da_min_db", "ma_db"]
+    pd.testing.assert_frame_equal(first[cols], again[cols])
+    from benchmark.store import TraceStore
+
+    assert len(TraceStore(tmp_path / "short").run_ids()) == 3
 
 
 @pytest.mark.parametrize("content, expected", [
@@ -342,15 +369,19 @@ def test_observer_with_a_huge_gain_is_flagged_saturated(tmp_path):
     assert row["health"] == "saturated" and row["saturated_pct"] > 10 and row["ga_db"] < -20
 
 
-def test_terminal_counter_shows_count_and_eta(capsys):
-    from benchmark.cli import _terminal_counter
+def test_progress_bar_shows_count_and_eta():
+    import io
 
-    show = _terminal_counter("level1")
-    show(0, 4)
-    show(2, 4)
-    show(4, 4)
-    err = capsys.readouterr().err
-    assert "level1: 0/4 runs" in err and "level1: 2/4 runs" in err and "ETA" in err and err.endswith("\n")
+    from benchmark.cli import progress_bar
+
+    stream = io.StringIO()
+    bar = progress_bar("level1", enabled=True, stream=stream)
+    for done in (0, 2, 4):
+        bar(done, 4)
+    bar.close()
+    err = stream.getvalue()
+    assert "level1:   0%" in err and "0/4 [00:00<?" in err and "level1: 100%" in err and "4/4" in err
+    assert err.endswith("\n")   # the bar is left on its own line
 
 
 @pytest.mark.parametrize("param, start", [
@@ -359,7 +390,7 @@ def test_terminal_counter_shows_count_and_eta(capsys):
     ("prefilter_hi_hz=500", "error: algorithm anbdo-multiq: field 'prefilter_lo_hz': prefilter_lo_hz < "
                             "prefilter_hi_hz < fs/2 on plant gipsa-active-suspension"),
     ("prefilter_order=50", "error: algorithm anbdo-multiq: field 'prefilter_order': in [0, 12], got 50"),
-    ("alpha_table_df_hz=1e-6", "error: algorithm anbdo-multiq: field 'alpha_table_df_hz': in [0.05, 5] Hz"),
+    ("alpha_table_df_hz=1e-6", "error: algorithm anbdo-multiq: field 'alpha_table_df_hz': in 0 | [0.05, inf) Hz"),
     ("m=1000000", "error: algorithm anbdo-multiq: field 'm': in [1, 10] samples, got 1000000"),
 ])
 def test_observer_settings_refused_before_the_sweep(tmp_path, param, start):

@@ -223,6 +223,9 @@ def regressor_conditioning(tones_hz, fs: float) -> float:
 
 F_MAX_MARGIN = 10.0
 """The covariance bound is at least this times the gain RLS needs (see ``ANBDOBase.build``)."""
+ALPHA_TABLE_ROWS = 140
+"""Rows of the per-tone damping table over the projection band by default (0.5 Hz steps on the
+active suspension's 40-110 Hz; 50 Hz steps on the HDD's 60-7020 Hz)."""
 
 
 def _default_init_hz(n: int, lo: float, hi: float) -> tuple[float, ...]:
@@ -247,7 +250,7 @@ class ANBDOBase(KernelAlgorithm):
         "alpha_min": 0.0,
         "alpha_max": 0.0,
         "alpha_s_max_db": 4.0,
-        "alpha_table_df_hz": 0.5,
+        "alpha_table_df_hz": 0.0,  # table step (0: the projection band's width / 140, 0.5 Hz on GIPSA)
         "q0_blocks": 1,            # Q0 blocks (multi-Q)
         "q_gain": 1.0,             # static gain ahead of Q
         "q_update": 1,             # recompute Q every q_update samples
@@ -319,7 +322,9 @@ class ANBDOBase(KernelAlgorithm):
         "alpha_max": Param("per-tone damping table, upper end (0: = alpha)", "", 0.0, 1.0, open_high=True),
         "alpha_s_max_db": Param("per-tone table: largest nominal sensitivity peak allowed", "dB", 0.0, 20.0,
                                 open_low=True),
-        "alpha_table_df_hz": Param("per-tone table: frequency step", "Hz", 0.05, 5.0),
+        "alpha_table_df_hz": Param("per-tone table: frequency step (a table of about 140 rows over the "
+                                   "projection band by default)", "Hz", 0.05, None,
+                                   zero_means="the projection band's width / 140"),
         "q0_blocks": Param("Q0 blocks cascaded after Q1^m (multi-Q only)", "", 0, 4),
         "q_gain": Param("static gain ahead of Q", "", 0.0, 1e9, open_low=True),
         "q_update": Param("recompute Q every q_update samples", "samples", 1, 1000),
@@ -452,7 +457,8 @@ class ANBDOBase(KernelAlgorithm):
 
         Each of ``prefilter_lo_hz``/``prefilter_hi_hz`` (default: the plant's ``band_hz``),
         ``band_lo_hz``/``band_hi_hz`` (the projection interval, default: the plant's
-        ``search_band_hz``) and ``init_hz`` (default: the centres of ``n`` equal parts of
+        ``search_band_hz``), ``alpha_table_df_hz`` (default: the projection band's width over
+        :data:`ALPHA_TABLE_ROWS`) and ``init_hz`` (default: the centres of ``n`` equal parts of
         ``band_hz``) is the value requested when it was given (nonzero), else the plant's.
         """
         req = self._requested
@@ -473,6 +479,7 @@ class ANBDOBase(KernelAlgorithm):
                "band_lo_hz": pick("band_lo_hz", search[0]),
                "band_hi_hz": pick("band_hi_hz", search[1]),
                "init_hz": tuple(req["init_hz"]) or _default_init_hz(int(req["n"]), *band)}
+        out["alpha_table_df_hz"] = pick("alpha_table_df_hz", (out["band_hi_hz"] - out["band_lo_hz"]) / ALPHA_TABLE_ROWS)
         for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz")):
             if not out[lo_key] < out[hi_key] < 0.5 * context.fs:
                 raise ConfigError(where, lo_key, f"{lo_key} < {hi_key} < fs/2 on plant {context.plant or '?'}, "

@@ -48,6 +48,8 @@ class Param:
         value it applies to every element.
     choices : tuple of str
         Accepted values of a string parameter.
+    zero_means : str
+        When set, 0 is accepted too and means this (e.g. ``"from the plant"``).
     """
 
     doc: str
@@ -57,11 +59,14 @@ class Param:
     open_low: bool = False
     open_high: bool = False
     choices: tuple[str, ...] = ()
+    zero_means: str = ""
 
     def range_text(self) -> str:
-        """The accepted values as text, e.g. ``(0, 1)``, ``[1, 8]``, ``rls | oe``."""
+        """The accepted values as text, e.g. ``(0, 1)``, ``[1, 8]``, ``rls | oe``, ``0 | [0.05, inf)``."""
         if self.choices:
             return " | ".join(self.choices)
+        if self.zero_means:
+            return "0 | " + Param(self.doc, self.unit, self.low, self.high, self.open_low, self.open_high).range_text()
         if self.low is None and self.high is None:
             return "any"
         lo = "-inf" if self.low is None else f"{self.low:g}"
@@ -73,6 +78,8 @@ class Param:
         if self.choices:
             return None if value in self.choices else f"one of {', '.join(self.choices)}, got {value!r}"
         if isinstance(value, (bool, str)):
+            return None
+        if self.zero_means and value == 0:
             return None
         values = value if isinstance(value, tuple) else (value,)
         for v in values:
