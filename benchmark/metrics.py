@@ -1398,3 +1398,159 @@ def benchmark_satisfaction_pct(scores: Iterable[ArrayLike] | ArrayLike) -> float
     if not np.all(np.isfinite(flat)):
         raise ValueError("scores contains NaN or Inf")
     return float(flat.mean())
+
+
+# --------------------------------------------------------------------------- windowed 3 sigma, convergence
+def window_three_sigma(y: ArrayLike, fs: float, t_start: float, t_end: float) -> float:
+    """Three sigma (population, ddof 0) of ``y`` over the window ``[t_start, t_end)``.
+
+    The steady-state 3-sigma of Chen & Tomizuka (2015, Tables I-II) is this over the
+    window after the transient; the mean removed is the window's own.
+
+    Parameters
+    ----------
+    y : array_like
+        1-D signal, sample ``k`` at ``k / fs``.
+    fs : float
+        Sampling frequency in Hz (> 0).
+    t_start, t_end : float
+        Window in s (module convention: samples ``round(t_start*fs) .. round(t_end*fs) - 1``).
+
+    Returns
+    -------
+    float
+        ``3 * std(y[window], ddof=0)`` in the units of ``y``.
+
+    Raises
+    ------
+    ValueError
+        On an invalid signal, a window out of order or empty, or a record shorter than ``t_end``.
+    """
+    arr = _signal(y, "y")
+    f = _fs(fs)
+    i0, i1 = _bounds(f, t_start, t_end, "t_start", "t_end")
+    _need(arr, i1, "y", f, f"the window [{t_start}, {t_end}) s")
+    return three_sigma(arr[i0:i1])
+
+
+def window_three_sigma_reduction_pct(y_ol: ArrayLike, y_cl: ArrayLike, fs: float, t_start: float,
+                                     t_end: float) -> float:
+    """Reduction in percent of the 3-sigma over ``[t_start, t_end)`` from ``y_ol`` to ``y_cl``.
+
+    Parameters
+    ----------
+    y_ol, y_cl : array_like
+        Records without and with the compensation (same disturbance and noise).
+    fs : float
+        Sampling frequency in Hz.
+    t_start, t_end : float
+        Window in s.
+
+    Returns
+    -------
+    float
+        ``100 * (1 - 3sigma_cl / 3sigma_ol)``: 72.8 for the seed's 1.764e-7 m -> 4.8e-8 m.
+
+    Raises
+    ------
+    ValueError
+        As :func:`window_three_sigma`, or when ``y_ol`` is constant over the window.
+    """
+    s_ol = window_three_sigma(y_ol, fs, t_start, t_end)
+    s_cl = window_three_sigma(y_cl, fs, t_start, t_end)
+    if s_ol == 0.0:
+        raise ValueError("y_ol has zero standard deviation over the window")
+    return 100.0 * (1.0 - s_cl / s_ol)
+
+
+def convergence_time_samples(estimates_hz: ArrayLike, true_hz: ArrayLike | float, tol_hz: float, *,
+                             start: int = 0, end: int | None = None, interval: int = 1,
+                             require: str = "truth") -> float:
+    """Samples until an estimated frequency set stays within ``tol_hz`` of the true one.
+
+    Row ``j`` of ``estimates_hz`` is the estimate logged at sample ``j * interval``.
+    Among the rows logged over samples ``[start, end)``, a row is *within tolerance*
+    when (``require="truth"``) every true frequency has an estimate within ``tol_hz`` of
+    it, so an over-determined adaptation (more estimates than true tones) converges when
+    the true tones are found, as in the 2015 seed, eq. 38; or (``require="estimates"``)
+    every estimate is within ``tol_hz`` of some true frequency, so an adaptation of fewer
+    tones than the signal holds (a disturbance with a weaker component the observer is
+    not set for) converges when each estimate has found one. NaN estimates are never
+    within. The result is ``s_J - start`` with ``s_J`` the sample of the first row from
+    which every later row of the range is within tolerance: the estimate entered the
+    band for good between samples ``s_J - interval`` and ``s_J``.
+
+    Parameters
+    ----------
+    estimates_hz : array_like
+        Shape ``(N,)`` (one tone) or ``(N, n)`` (``n`` estimates per row), in Hz.
+    true_hz : float or array_like
+        The true frequencies in Hz (at least one).
+    tol_hz : float
+        Tolerance in Hz (> 0).
+    start : int, default 0
+        Sample from which the time is counted (e.g. the disturbance onset).
+    end : int, optional
+        First sample not considered (e.g. the disturbance removal); default: every row.
+    interval : int, default 1
+        Samples between two rows (the algorithm's ``log_interval``).
+    require : {"truth", "estimates"}, default "truth"
+        Which set must be matched by the other (see above).
+
+    Returns
+    -------
+    float
+        Samples (a whole number) from ``start``; ``0.0`` when within tolerance from the
+        first row of the range, ``inf`` when the last row of the range is not within it.
+
+    Raises
+    ------
+    ValueError
+        On bad arguments, or when no row is logged in ``[start, end)``.
+
+    Examples
+    --------
+    >>> convergence_time_samples([30.0, 20.5, 18.2, 17.9, 18.1], 18.0, 0.5)
+    2.0
+    """
+    est = np.asarray(estimates_hz, dtype=float)
+    if est.ndim == 1:
+        est = est[:, None]
+    if est.ndim != 2 or est.shape[0] == 0 or est.shape[1] == 0:
+        raise ValueError(f"estimates_hz must be a non-empty (N,) or (N, n) array, got shape {np.shape(estimates_hz)}")
+    truth = np.atleast_1d(np.asarray(true_hz, dtype=float))
+    if truth.ndim != 1 or truth.size == 0 or not np.all(np.isfinite(truth)):
+        raise ValueError(f"true_hz must be one or more finite frequencies, got {true_hz!r}")
+    tol = _finite(tol_hz, "tol_hz")
+    if tol <= 0:
+        raise ValueError(f"tol_hz must be > 0 Hz, got {tol}")
+    for name, value in (("start", start), ("interval", interval)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ValueError(f"{name} must be an integer number of samples, got {value!r}")
+    if require not in ("truth", "estimates"):
+        raise ValueError(f"require must be 'truth' or 'estimates', got {require!r}")
+    if start < 0:
+        raise ValueError(f"start must be >= 0, got {start}")
+    if interval < 1:
+        raise ValueError(f"interval must be >= 1 sample, got {interval}")
+    samples = np.arange(est.shape[0]) * int(interval)
+    if end is not None and (isinstance(end, bool) or not isinstance(end, (int, np.integer)) or end <= start):
+        raise ValueError(f"end must be an integer sample after start = {start}, got {end!r}")
+    stop = samples[-1] + 1 if end is None else end
+    rows = np.flatnonzero((samples >= start) & (samples < stop))
+    if rows.size == 0:
+        raise ValueError(f"no estimate is logged over the samples [{start}, {stop})")
+    dist = np.abs(est[rows][:, :, None] - truth[None, None, :])        # (rows, n, true)
+    dist = np.where(np.isnan(dist), np.inf, dist)
+    if require == "truth":
+        within = np.all(np.min(dist, axis=1) <= tol, axis=1)     # each true tone has an estimate
+    else:
+        within = np.all(np.min(dist, axis=2) <= tol, axis=1)     # each estimate has a true tone
+    if not within[-1]:
+        return math.inf
+    outside = np.flatnonzero(~within)
+    first = rows[outside[-1] + 1] if outside.size else rows[0]
+    return float(samples[first] - start)
+
+
+__all__ += ["window_three_sigma", "window_three_sigma_reduction_pct", "convergence_time_samples"]

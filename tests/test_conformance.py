@@ -36,7 +36,37 @@ def stage_suite() -> Suite:
     }, origin="tests/test_conformance.py")
 
 
-SHORT_SUITES = {"gipsa-active-suspension": short_suite, "test-stage": stage_suite}
+def wafer_suite() -> Suite:
+    """Short suite of the wafer stage: 1-unit force tones in its band, 9 s."""
+    return Suite.from_data({
+        "suite": {"name": "short-wafer", "description": "short wafer-stage suite", "amplitude": 1.0,
+                  "duration": 9.0},
+        "algorithm_defaults": {"n": 1},
+        "simple_step": {"t_on": 1.0, "t_off": 7.0, "tones_hz": [[53.0]]},
+        "step_changes": {"t_on": 1.0, "segment": 1.5, "order": ["seq1", "seq2", "seq1", "seq3"],
+                         "series": [{"id": "A", "seq1": [53.0], "seq2": [63.0], "seq3": [43.0]}]},
+        "chirp": {"t_on": 1.0, "t_sweep": 2.0, "sweep": 1.0, "hold": 1.5, "bands_hz": [[40.0, 70.0]]},
+    }, origin="tests/test_conformance.py")
+
+
+def hdd_suite() -> Suite:
+    """Short suite of the HDD loop: 1 nm tones at 600-900 Hz at the PES, 0.6 s at 41.76 kHz."""
+    return Suite.from_data({
+        "suite": {"name": "short-hdd", "description": "short HDD suite", "amplitude": 1e-9, "duration": 0.6},
+        "algorithm_defaults": {"n": 1, "excitation_rms": 1e-10},
+        "metrics": {"ga_window_s": 0.1, "psd_window_before_off_s": [0.15, 0.0],
+                    "transient_window_after_on_s": [0.05, 0.15], "residual_window_s": 0.1,
+                    "transient_energy_window_s": 0.1, "step_energy_window_s": 0.1, "step_max_window_s": 0.05,
+                    "ma_f_min_hz": 100.0},
+        "simple_step": {"t_on": 0.1, "t_off": 0.5, "tones_hz": [[700.0]]},
+        "step_changes": {"t_on": 0.1, "segment": 0.1, "order": ["seq1", "seq2", "seq1", "seq3"],
+                         "series": [{"id": "A", "seq1": [700.0], "seq2": [800.0], "seq3": [600.0]}]},
+        "chirp": {"t_on": 0.1, "t_sweep": 0.15, "sweep": 0.1, "hold": 0.05, "bands_hz": [[600.0, 900.0]]},
+    }, origin="tests/test_conformance.py")
+
+
+SHORT_SUITES = {"gipsa-active-suspension": short_suite, "test-stage": stage_suite, "wafer-stage": wafer_suite,
+                "hdd-vcm": hdd_suite, "hdd-vcm-lt": hdd_suite, "hdd-vcm-ht": hdd_suite}
 """Plant name -> builder of its short conformance suite (one test of each kind)."""
 
 
@@ -104,7 +134,8 @@ def test_algorithm_runs_deterministically(name, plant, y_ext):
 
 @pytest.mark.parametrize("name", [n for n in ALGORITHMS if issubclass(algorithm_class(n), KernelAlgorithm)])
 def test_compiled_matches_interpreted(name, plant, y_ext):
-    n = int(3 * plant.fs)  # interpreted runs are slow: 3 s is enough to cover onset and adaptation
+    # interpreted runs are slow: 3 s (at most 8000 samples) covers onset and adaptation
+    n = min(int(3 * plant.fs), 8000)
     short = type(y_ext)(y_ext.y_ext[:n], None if y_ext.d_in is None else y_ext.d_in[:n])
     a = simulate(plant, algorithm_class(name)(), short, compiled=True)
     b = simulate(plant, algorithm_class(name)(), short, compiled=False)
@@ -141,9 +172,13 @@ def test_suite_protocol(suite):
     s = load_suite(suite)
     fs = load_plant(getattr(s, "plant", "") or "gipsa-active-suspension").fs
     s.validate_for(fs)
-    assert {t.kind for t in s.tests} == {"simple_step", "step_change", "chirp"}
+    protocol = [t for t in s.tests if not t.is_general]
+    if protocol:   # a benchmark-protocol suite has the three kinds
+        assert {t.kind for t in protocol} == {"simple_step", "step_change", "chirp"}
     for t in s.tests:
         p, f = disturbance(t, fs)
         assert p.shape == (int(round(t.duration * fs)),)
-        assert np.max(np.abs(p)) <= t.amplitude * t.n_tones + 1e-12
+        bound = t.peak_amplitude
+        if np.isfinite(bound):
+            assert np.max(np.abs(p)) <= bound + 1e-12 * max(bound, 1.0)
         assert np.nanmax(f) < fs / 2 and t.t_off <= t.duration
