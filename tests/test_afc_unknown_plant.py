@@ -1,0 +1,200 @@
+"""``afc-unknown-plant`` (Shahsavari, Pan & Horowitz) on the HDD VCM plant, shortened horizons.
+
+Thresholds are just under the values measured on these horizons (the full 14 s study is
+``make run-hdd``). Fast cases use ``alpha = 4e-4, beta = 1 - 2e-6``: the same steady state
+``(1 - beta) / (1 - beta + alpha)`` as Table I, ten times faster.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from benchmark.algorithms import _afc_analysis as an
+from benchmark.algorithms._afc_kernels import schur_stable
+from benchmark.algorithms.afc_unknown_plant import (AFCUnknownPlant, excitation_record, feedforward_waveform,
+                                                    load_feedforward, modelled_frequencies, save_feedforward)
+from benchmark.errors import ConfigError
+from benchmark.metrics import harmonic_amplitudes, harmonic_attenuation_db
+from benchmark.plants.hdd import loop_figures
+from benchmark.registry import load_plant
+from benchmark.simulate import loop_inputs, open_loop, simulate
+
+FS = 41760.0
+FAST = {"alpha": 4e-4, "beta": 1 - 2e-6}
+THEORY = 0.004975124378109453           # (1 - beta) / (1 - beta + alpha), Table I
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return load_plant("hdd-vcm")
+
+
+def rro_inputs(plant, harmonics, seconds, seed=0, amplitude=0.05e-9):
+    """Flat RRO with seeded phases at the output (as the suites), and its open loop."""
+    n = int(round(seconds * FS))
+    t = np.arange(n) / FS
+    ph = np.random.default_rng(seed).uniform(0, 2 * np.pi, harmonics)
+    p = sum(amplitude * np.sin(2 * np.pi * 120.0 * h * t + ph[h - 1]) for h in range(1, harmonics + 1))
+    inp = loop_inputs(plant, p, np.zeros(n))
+    return inp, open_loop(plant, inp)
+
+
+def test_parameters_are_table_1_and_refuse_bad_values():
+    alg = AFCUnknownPlant()
+    assert alg.params["n_a"] == 5 and alg.params["alpha"] == 4e-5 and alg.params["beta"] == 1 - 2e-7
+    assert an.steady_state_ratio(4e-5, 1 - 2e-7) == pytest.approx(THEORY, rel=1e-9)
+    assert -20 * np.log10(THEORY) == pytest.approx(46.0639, abs=1e-4)
+    with pytest.raises(ConfigError, match="alpha"):
+        AFCUnknownPlant(alpha=0.5, beta=0.4)
+    with pytest.raises(ConfigError, match="identification"):
+        AFCUnknownPlant(identification="magic")
+    assert AFCUnknownPlant(**alg.params).params == alg.params
+
+
+def test_schur_cohn_agrees_with_the_roots():
+    rng = np.random.default_rng(1)
+    for n in range(1, 8):
+        for _ in range(300):
+            a = rng.standard_normal(n) * rng.uniform(0.1, 1.5)
+            assert schur_stable(a) == bool(np.max(np.abs(np.roots(np.r_[1.0, a]))) < 1.0)
+
+
+def test_excitation_lines_fall_between_harmonics():
+    x = excitation_record("multisine", 1e-10, 120.0 * np.arange(1, 59), FS, 2 * 348 * 10,
+                          np.random.default_rng(0))
+    assert np.std(x) == pytest.approx(1e-10, rel=1e-3)
+    assert np.max(np.abs(x[:696] - x[696:1392])) < 1e-22          # periodic over two revolutions
+    np.testing.assert_allclose(x[:348], -x[348:696], atol=1e-22)   # half-harmonics: odd over one revolution
+    assert np.max(harmonic_amplitudes(x, FS, 120.0, np.arange(1, 59), (0.0, 696 * 10 / FS))) < 1e-24
+    f = modelled_frequencies(120.0 * np.arange(1, 59), FS)
+    assert f.size == 174 and f[57] == 6960.0 and f[-1] == FS / 2
+
+
+def test_identification_without_disturbance_matches_least_squares(plant):
+    n = int(0.5 * FS)
+    inp = loop_inputs(plant, np.zeros(n), np.zeros(n))
+    alg = AFCUnknownPlant(excitation_rms=1e-10, control_start_s=1e3)
+    simulate(plant, alg, inp)
+    info = alg.info()
+    f = 120.0 * np.arange(1, 59)
+    d_db, d_deg = an.model_error(loop_figures(plant, f)["R"],
+                                 an.identified_response(info["final_theta_a"], info["final_theta_b"], f, FS))
+    # a 5th-order ARX of the 38th-order loop: within 1 dB / 12 deg up to 5.88 kHz (measured 0.76 / 10.5),
+    # 9.5 dB / 70 deg at worst near the 6.1 and 6.5 kHz modes (frequency-domain LS of the same order: 9.5 / 69)
+    assert np.max(np.abs(d_db[:49])) < 1.0 and np.max(np.abs(d_deg[:49])) < 12.0
+    assert np.max(np.abs(d_db)) < 10.0 and np.max(np.abs(d_deg)) < 72.0
+    assert info["n_projections_a"] == 0 and info["control_started"] == 0
+
+
+def test_five_harmonics_reach_the_theoretical_residual(plant):
+    inp, y_ol = rro_inputs(plant, 5, 2.0)
+    alg = AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5, **FAST)
+    r = simulate(plant, alg, inp)
+    att = harmonic_attenuation_db(y_ol, r.y, FS, 120.0, np.arange(1, 6), (1.0, 2.0))
+    assert np.all(np.abs(att - 46.06) < 1.0)          # measured 46.04 ... 46.07 dB
+    assert alg.info()["n_compensated"] == 5 and alg.info()["theta_m_hz"].size == 174
+
+
+@pytest.fixture(scope="module")
+def run58(plant):
+    """58 compensated harmonics of a 173-harmonic RRO, fast gains, 2.5 s."""
+    inp, y_ol = rro_inputs(plant, 173, 2.5)
+    alg = AFCUnknownPlant(excitation_rms=1e-10, **FAST)
+    r = simulate(plant, alg, inp)
+    return inp, y_ol, r, alg.info()
+
+
+def test_58_harmonics(run58):
+    inp, y_ol, r, info = run58
+    w = (1.5, 2.5)
+    att = harmonic_attenuation_db(y_ol, r.y, FS, 120.0, np.arange(1, 59), w)
+    # measured on harmonics 4-58: mean 46.3 dB, 54 of 55 within 6 dB of 46.06 dB; h 52 (6.24 kHz), where
+    # the 5th-order model is 9 dB low, at 37.5 dB as the fixed point with the identified model predicts.
+    # h 1-3 (21, 33, 40 dB): their runout at the PES is 28 dB under the excitation's neighbouring line,
+    # whose leakage through the theta_M gradient is still integrated by these fast gains
+    a = att[3:]
+    assert a.mean() > 46.0 and np.sum(np.abs(a - 46.06) <= 6.0) >= 54 and a.min() > 36.5
+    assert att[:3].min() > 20.0
+    unc = harmonic_attenuation_db(y_ol, r.y, FS, 120.0, np.arange(59, 174), w)
+    assert np.min(unc) > -0.01                         # no uncompensated harmonic amplified
+    ratio = an.theta_m_ratio(info, y_ol, FS, 120.0, w)
+    assert abs(np.median(ratio) / THEORY - 1) < 0.25   # measured within 2 %
+
+
+def test_fixed_point_with_the_identified_model_predicts_each_harmonic(run58, plant):
+    _, y_ol, r, info = run58
+    f = 120.0 * np.arange(1, 59)
+    pred = -20 * np.log10(np.abs(an.equilibrium_ratio(4e-4, 1 - 2e-6, loop_figures(plant, f)["R"],
+                                                      an.identified_response(info["final_theta_a"],
+                                                                             info["final_theta_b"], f, FS))))
+    att = harmonic_attenuation_db(y_ol, r.y, FS, 120.0, np.arange(1, 59), (1.5, 2.5))
+    assert np.median(np.abs(att - pred)) < 0.5 and att[51] < 42 and pred[51] < 42
+
+
+def test_frozen_replay_reproduces_the_adaptive_result(run58, plant, tmp_path):
+    inp, y_ol, r, info = run58
+    path = save_feedforward(tmp_path / "ff.npz", info)
+    f, re, im = load_feedforward(path)
+    np.testing.assert_allclose(feedforward_waveform(f, re, im, FS, 348), info["feedforward_rev"], atol=1e-25)
+    replay = AFCUnknownPlant(feedforward_file=str(path))
+    r2 = simulate(plant, replay, inp)
+    assert replay.info()["replay"] == 1.0
+    hs = np.arange(1, 59)
+    a_ad = harmonic_attenuation_db(y_ol, r.y, FS, 120.0, hs, (1.5, 2.5))
+    a_rp = harmonic_attenuation_db(y_ol, r2.y, FS, 120.0, hs, (1.5, 2.5))
+    assert abs(a_rp.mean() - a_ad.mean()) < 1.0        # measured 0.05 dB
+    # the replay carries no excitation: its non-repeatable part is ~0
+    assert np.std(r2.y[-348 * 10:] - np.tile(r2.y[-348:], 10)) < 1e-14
+
+
+def test_works_with_the_nominal_model_withheld(plant):
+    inp, _ = rro_inputs(plant, 5, 0.4)
+    blind = dataclasses.replace(plant, nominal=None)
+    a = simulate(plant, AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5), inp)
+    b = simulate(blind, AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5), inp)
+    np.testing.assert_array_equal(a.y, b.y)
+    assert not AFCUnknownPlant.requires_nominal
+
+
+def test_seed_regressor_is_biased_by_the_runout(plant):
+    # eq. 22 as written shares the periodic part of the error between theta_AB and theta_M:
+    # with the runout present the identified model is far off (measured 20 dB), the comb is not
+    inp, _ = rro_inputs(plant, 173, 1.0)
+    f = 120.0 * np.arange(1, 41)
+    true = loop_figures(plant, f)["R"]
+    errs = {}
+    for ident in ("seed", "comb"):
+        alg = AFCUnknownPlant(excitation_rms=1e-10, control_start_s=1e3, identification=ident)
+        simulate(plant, alg, inp)
+        info = alg.info()
+        errs[ident] = np.max(np.abs(an.model_error(true, an.identified_response(
+            info["final_theta_a"], info["final_theta_b"], f, FS))[0]))
+    assert errs["seed"] > 10.0 and errs["comb"] < 1.5
+
+
+def test_compiled_equals_interpreted(plant):
+    inp, _ = rro_inputs(plant, 58, 0.06)
+    kw = dict(excitation_rms=1e-10, control_start_s=0.02, inverse_interval=1, a_check_interval=1)
+    a = simulate(plant, AFCUnknownPlant(**kw), inp, compiled=True)
+    b = simulate(plant, AFCUnknownPlant(**kw), inp, compiled=False)
+    np.testing.assert_allclose(a.y, b.y, rtol=1e-9, atol=1e-22)
+    np.testing.assert_allclose(a.a, b.a, rtol=1e-9, atol=1e-22)
+
+
+def test_idle_without_a_harmonic_set():
+    stage = load_plant("test-stage")
+    n = 2500
+    inp = loop_inputs(stage, 1e-3 * np.sin(2 * np.pi * 40 * np.arange(n) / stage.fs), np.zeros(n))
+    alg = AFCUnknownPlant(excitation_rms=1e-3)
+    r = simulate(stage, alg, inp)
+    assert np.all(r.a == 0.0) and alg.info()["active"] == 0.0
+    with pytest.raises(ConfigError, match="n_harmonics"):
+        simulate(stage, AFCUnknownPlant(fundamental_hz=40.0), inp)
+
+
+def test_quick_suite_runs_through_the_runner(tmp_path):
+    from benchmark.runner import AlgorithmChoice, run_suite
+    frame = run_suite("hdd_quick", [AlgorithmChoice("afc-unknown-plant", dict(FAST))], out=tmp_path, progress=None)
+    row = frame.iloc[0]
+    assert row["error"] == "" and row["health"] == "ok"
+    assert row["harm_att_min_db"] > 45.5 and row["harm_att_mean_db"] > 45.8   # measured 46.04 / 46.06

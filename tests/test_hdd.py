@@ -1,0 +1,184 @@
+"""The HDD VCM plant (benchmark/plants/hdd.py, plants/hdd_vcm*.toml) and its suites.
+
+Known answers: the ZOH of a double integrator, the modal model's low-frequency gain, the
+rotational-vibration filter's DC gain, the fan terms of the suite against the plant file;
+the baseline loop's margins as computed (thresholds just under the measured values).
+"""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from benchmark.config import Table, read_toml
+from benchmark.errors import ConfigError, ModelError, UnknownNameError
+from benchmark.loop_analysis import loop_margins
+from benchmark.plants.hdd import (HDDPlant, ShapedNoise, build_hdd, fan_filters, loop_figures,
+                                  modal_state_space, percent_of_track, rotational_vibration_filter,
+                                  shaping_filter, zoh_tf)
+from benchmark.registry import load_plant, plant_file
+from benchmark.scenarios import disturbance, load_suite
+from benchmark.simulate import loop_inputs, open_loop
+
+FS = 41760.0
+CASES = ("hdd-vcm", "hdd-vcm-lt", "hdd-vcm-ht")
+
+
+@pytest.fixture(scope="module")
+def plants():
+    return {name: load_plant(name) for name in CASES}
+
+
+def test_zoh_of_a_double_integrator_is_the_textbook_result():
+    # K/s^2 with a ZOH: K T^2 (z + 1) / (2 (z - 1)^2)
+    k, T = 3.0e7, 1.0 / FS
+    tf = zoh_tf(modal_state_space(k, [(0.0, 1.0, 0.0)]), FS, "rigid")
+    f = np.array([10.0, 300.0, 3000.0])
+    z = np.exp(2j * np.pi * f / FS)
+    want = k * T**2 * (z + 1) / (2 * (z - 1) ** 2)
+    np.testing.assert_allclose(tf.freq_response(f), want, rtol=1e-9)
+    assert tf.delay == 1
+
+
+def test_vcm_model_is_the_benchmark_modal_model(plants):
+    g = plants["hdd-vcm"].secondary
+    assert g.fs == FS and g.delay == 1 and 2 * g.sos.shape[0] == 32     # 16 modes, 2 states each
+    # low frequency: the rigid body Kp / w^2 (the flexible modes add sum kappa_i / w_i^2)
+    modes = read_toml(plant_file("hdd-vcm")).table("model").get("modes", list)
+    flex = sum(kap / (2 * math.pi * f) ** 2 for f, kap, _ in modes if f > 0)
+    w = 2 * math.pi * 10.0
+    want = 3.7976e7 * (1 / w**2 - flex)
+    assert abs(abs(g.freq_response([10.0])[0]) / want - 1) < 1e-3
+    # |P| = 0 dB near 1 kHz (plants.md: Kp / (2 pi 1000)^2 = 0.96)
+    assert 0.95 < abs(g.freq_response([1000.0])[0]) < 1.06
+
+
+def test_temperature_cases_shift_the_first_resonance(plants):
+    f = np.linspace(4800.0, 5900.0, 2201)
+    peaks = {name: f[np.argmax(np.abs(p.secondary.freq_response(f)))] for name, p in plants.items()}
+    assert abs(peaks["hdd-vcm"] - 5300) < 15
+    assert abs(peaks["hdd-vcm-lt"] - 5300 * 1.04) < 15
+    assert abs(peaks["hdd-vcm-ht"] - 5300 * 0.96) < 15
+    for name in CASES:
+        assert plants[name].describe()["case"] == {"hdd-vcm": "RT", "hdd-vcm-lt": "LT", "hdd-vcm-ht": "HT"}[name]
+
+
+def test_one_controller_for_every_case(plants):
+    c = [plants[n].controller for n in CASES]
+    for other in c[1:]:
+        np.testing.assert_array_equal(other.sos, c[0].sos)
+
+
+@pytest.mark.parametrize("name,pm,gm,speak,fc", [
+    ("hdd-vcm", 42.0, 8.6, 5.0, 1100.0),       # measured 42.3 deg, 8.71 dB, 4.90 dB, 1.100 kHz
+    ("hdd-vcm-lt", 42.0, 9.0, 4.9, 1096.2),    # 42.35, 9.17, 4.84, 1.096
+    ("hdd-vcm-ht", 42.0, 8.2, 5.1, 1104.7),    # 42.22, 8.32, 4.98, 1.105
+])
+def test_baseline_loop_margins(plants, name, pm, gm, speak, fc):
+    m = loop_margins(plants[name].secondary, plants[name].controller)
+    assert abs(m.crossover_hz - fc) < 2.0
+    assert m.phase_margin_deg >= pm and m.gain_margin_db >= gm and m.sensitivity_peak_db <= speak
+    assert m.phase_margin_deg >= 30 and m.gain_margin_db >= 6       # the issue's requirements
+
+
+def test_vcm_to_pes_decays_above_2khz(plants):
+    for p in plants.values():
+        r = loop_figures(p, [120.0, 500.0, 2000.0, 3000.0, 6960.0])["R_db"]
+        assert r[2] < r[1] - 10 and r[3] < r[2] - 4      # measured RT: 6.1, -6.0, -11.7 dB
+        assert r[4] < r[0] - 35                          # -33.5 dB at 6.96 kHz against +8.2 at 120 Hz
+
+
+def test_nominal_model_is_reduced_and_mismatched(plants):
+    nom = plants["hdd-vcm"].nominal
+    assert 2 * nom.sos.shape[0] == 12
+    for p in plants.values():
+        g = p.secondary
+        lo = abs(nom.freq_response([200.0])[0] / g.freq_response([200.0])[0])
+        assert abs(lo - 1) < 0.01
+    hi = abs(nom.freq_response([15000.0])[0] / plants["hdd-vcm"].secondary.freq_response([15000.0])[0])
+    assert abs(20 * np.log10(hi)) > 3                # the modes above 10 kHz are missing
+    ht = abs(nom.freq_response([5300.0])[0] / plants["hdd-vcm-ht"].secondary.freq_response([5300.0])[0])
+    assert abs(20 * np.log10(ht)) > 6                # the HT case's resonance has moved
+
+
+def test_track_pitch_and_units(plants):
+    p = plants["hdd-vcm"]
+    assert isinstance(p, HDDPlant) and p.output_unit == "m" and p.table_unit == "nm" and p.output_scale == 1e9
+    assert p.describe()["track_pitch_nm"] == pytest.approx(52.697)
+    assert percent_of_track(0.52697e-9, p.track_pitch_m) == pytest.approx(1.0)
+    assert p.harmonics_hz == tuple(120.0 * h for h in range(1, 59)) and p.fs / 120.0 == 348
+
+
+def test_suite_fan_terms_are_the_plant_files_discretisation():
+    terms = fan_filters(read_toml(plant_file("hdd-vcm")).table("fan"), FS)
+    test = load_suite("hdd").test("rro58-nrro")
+    bb = [c for c in test.components if c.type == "broadband"]
+    assert len(bb) == len(terms) + 1 and test.components[-1].type == "harmonics"
+    for (f, b, a, std), c in zip(terms, bb):
+        np.testing.assert_allclose(c.b, b, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(c.a, a, rtol=1e-12, atol=0)
+        assert c.std == pytest.approx(std, rel=1e-12)
+    assert bb[-1].std == pytest.approx(0.79e-9)
+
+
+def test_fan_vibration_level_matches_the_benchmark():
+    # plants.md 2.1 [C]: open-loop sigma of d_p about 2.84 nm (benchmark discretisation); ours 2.76
+    test = load_suite("hdd").test("rro58-nrro")
+    fan = [c for c in test.components if c.type == "broadband"][:-1]
+    only = dataclasses.replace(test, components=tuple(fan))
+    p, _ = disturbance(only, FS, seed=3)
+    sigma = np.std(p[int(0.5 * FS):]) * 1e9
+    assert 2.55 < sigma < 3.0
+
+
+def test_shaping_filter_dc_gain_and_drive_density():
+    b, a, std = rotational_vibration_filter(read_toml(plant_file("hdd-vcm")).table("rotational_vibration"), FS)
+    dc = np.sum(b) / np.sum(a)
+    assert dc == pytest.approx(3e-10 * (50 / 3) * (2000 / 250) ** 2, rel=1e-6)
+    assert std == pytest.approx(math.sqrt(FS / 12 / 1008000.0))
+    # a resonance a / (s^2 + 2 zeta w s + w^2): static gain a / w^2
+    b, a, _ = shaping_filter(2.0, denominator_second_order=[(1000.0, 0.1)], fs=FS, drive_variance=1.0,
+                             drive_rate_hz=FS)
+    assert np.sum(b) / np.sum(a) == pytest.approx(2.0 / (2 * math.pi * 1000) ** 2, rel=1e-9)
+
+
+def test_rotational_vibration_as_plant_noise_at_the_vcm_input():
+    spec = read_toml(plant_file("hdd-vcm"))
+    data = {**spec.data, "noise": {"kind": "rotational_vibration"}}
+    plant = build_hdd(Table(data, "test", ""))
+    assert plant.noise_entry == "input" and isinstance(plant.noise, ShapedNoise)
+    n = int(1.0 * FS)
+    noise = plant.noise.sample(n, 0, "rv")
+    y = open_loop(plant, loop_inputs(plant, np.zeros(n), noise))
+    sigma_nm = np.std(y[int(0.3 * FS):]) * 1e9
+    assert 3.8 < sigma_nm < 4.8          # measured 4.33 nm (3 sigma 13 nm): the 250 Hz RV peak, S = -16 dB there
+    with pytest.raises(ConfigError, match="noise_entry.*'input'"):
+        build_hdd(Table({**data, "plant": {**spec.data["plant"], "noise_entry": "output"}}, "test", ""))
+
+
+def test_bad_plant_files_are_one_line_errors():
+    spec = read_toml(plant_file("hdd-vcm"))
+    bad_mode = {**spec.data, "model": {**spec.data["model"], "modes": [[5300.0, -1.0]]}}
+    with pytest.raises(ConfigError, match=r"modes\[0\]': expected \[f_hz, kappa, zeta\]"):
+        build_hdd(Table(bad_mode, "test", ""))
+    with pytest.raises(ConfigError, match="nominal.kind"):
+        build_hdd(Table({**spec.data, "nominal": {"kind": "magic"}}, "test", ""))
+    with pytest.raises(UnknownNameError):
+        build_hdd(Table({**spec.data, "model": {"inherit": "no-such-plant"}}, "test", ""))
+    with pytest.raises(ConfigError, match="notches"):
+        build_hdd(Table({**spec.data, "controller": {**spec.data["controller"], "notches": [[30000.0, 0.1, 0.3]]}},
+                        "test", ""))
+    with pytest.raises(ModelError, match="strictly proper"):
+        zoh_tf((np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]])), FS)
+
+
+def test_suites_load_and_fit_the_plant():
+    hdd = load_suite("hdd")
+    assert hdd.plant == "hdd-vcm" and [t.test_id for t in hdd.tests] == ["rro58", "rro58-nrro"]
+    rro = hdd.test("rro58").components[0]
+    assert rro.harmonics == tuple(range(1, 174)) and set(rro.amplitudes) == {0.05e-9} and rro.seeded
+    quick = load_suite("hdd_quick")
+    assert quick.algorithm_defaults["n_harmonics"] == 5
+    for s in (hdd, quick):
+        s.validate_for(FS)
+        assert s.metrics.harmonic_window_length_s * 120.0 % 2 == 0    # an even number of revolutions
