@@ -91,6 +91,11 @@ class MetricSettings:
         over the first 1 s (both cut at ``t_off``).
     harmonic_window_s : float or None
         Harmonic metrics over ``[t_off - w, t_off)``; None: ``ga_window_s``.
+    steady_state_after_on_s : float or None
+        Steady-state 3-sigma columns (``sigma3_ss_*``) over ``[t_on + s, t_off)``; None: none.
+    convergence_tol_hz : float or None
+        ``conv_samples``: samples from ``t_on`` after which every estimated tone stays within
+        this of a tone on at ``t_off``; None: none.
     """
 
     ga_window_s: float = 3.0
@@ -104,6 +109,8 @@ class MetricSettings:
     step_energy_window_s: float = 3.0
     step_max_window_s: float = 1.0
     harmonic_window_s: float | None = None
+    steady_state_after_on_s: float | None = None
+    convergence_tol_hz: float | None = None
 
     @classmethod
     def from_table(cls, table: Table) -> "MetricSettings":
@@ -136,6 +143,8 @@ class MetricSettings:
             kw["nfft"] = nfft
         kw["da_half_band_hz"] = table.get("da_half_band_hz", float, None, positive=True)
         kw["harmonic_window_s"] = table.get("harmonic_window_s", float, None, positive=True)
+        kw["steady_state_after_on_s"] = table.get("steady_state_after_on_s", float, None, nonnegative=True)
+        kw["convergence_tol_hz"] = table.get("convergence_tol_hz", float, None, positive=True)
         return cls(**kw)
 
     def to_data(self) -> dict:
@@ -765,6 +774,11 @@ def _parse(root: Table) -> Suite:
     psd_before = metrics.psd_window_before_off_s[0]
 
     def check_windows(t_on: float, t_off: float, where: Table, key: str = "t_on"):
+        ss = metrics.steady_state_after_on_s
+        if ss is not None and t_on + ss >= t_off - _EPS:
+            raise where.error(key, f"a disturbance on for more than metrics.steady_state_after_on_s = {ss:g} s "
+                                   f"(the steady-state window [t_on + {ss:g}, t_off)); it is on over "
+                                   f"[{t_on:g}, {t_off:g}) s")
         if t_off - t_on < need_on - _EPS or t_off < psd_before - _EPS:
             raise where.error(key, f"a disturbance on for at least {need_on:g} s and ending at {psd_before:g} s "
                                    f"or later (GA uses its last {metrics.ga_window_s:g} s, the PSD the window "
