@@ -23,7 +23,7 @@ def test_list():
 
 
 @pytest.mark.parametrize("args, message", [
-    (["run", "level9"], "error: unknown suite 'level9'; known: level1, level2, level3"),
+    (["run", "level9"], "error: unknown suite 'level9'; known: hdd, hdd_quick, level1, level2, level3, wafer"),
     (["run", "level1", "--algorithm", "nope"], "error: unknown algorithm 'nope'; known: "),
     (["run", "level1", "--plant", "hdd"], "error: unknown plant 'hdd'; known: gipsa-active-suspension"),
     (["run", "level1", "--param", "alpha=0.9", "--algorithm", "baseline"], "error: --param"),

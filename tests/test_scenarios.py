@@ -71,7 +71,7 @@ def test_chirp_frequency_is_linear():
 def test_roundtrip_and_errors():
     s = load_suite("level2")
     assert Suite.from_data(s.to_data()) == s
-    with pytest.raises(UnknownNameError, match="known: level1, level2, level3"):
+    with pytest.raises(UnknownNameError, match="known: .*level1, level2, level3"):
         load_suite("level9")
     bad = dict(s.to_data(), simple_step={"t_on": 5.0, "t_off": 20.0, "tones_hz": [[50, -3]]})
     with pytest.raises(ConfigError, match=r"simple_step.tones_hz\[0\]\[1\]"):
