@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed-stamp
 OUT    ?= results
 RUN_ARGS ?=
 
-.PHONY: install run-level1 run-level2 run-level3 run-all check test unit bench list clean
+.PHONY: install run-level1 run-level2 run-level3 run-all check test unit bench list clean report compare
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -42,6 +42,16 @@ test: unit check
 
 bench: $(STAMP)
 	$(PY) -m benchmark.perf --out $(OUT)/bench
+
+# HTML reports (results/<suite>/report.html and results/index.html) of every suite with results,
+# drawn from the stored traces (runs.h5); nothing is simulated.
+report: $(STAMP)
+	$(PY) -m benchmark report --results $(OUT)
+
+# Comparison tables (results/compare/<suite>.csv/.md, overview): every default algorithm on
+# every suite it applies to, then the tables (published rows beside the measured ones).
+compare: $(STAMP)
+	$(PY) -m benchmark compare --tables --run --results $(OUT)
 
 clean:
 	rm -rf $(OUT)/level1 $(OUT)/level2 $(OUT)/level3 $(OUT)/bench .pytest_cache

@@ -79,15 +79,18 @@ def typed_params(name: str, params: dict) -> dict:
 
 
 def _cmd_list(args) -> int:
-    from .registry import algorithm_class, algorithm_names, plant_names, suite_names
+    from .registry import algorithm_class, algorithm_names, not_default_reason, plant_names, suite_names
 
     if args.params:
         return _list_params(args.params)
-    print("algorithms:")
+    print("algorithms (* = not in the default sweep; run it by name):")
     for name in algorithm_names():
         cls = algorithm_class(name)
         params = ", ".join(f"{k}={v!r}" for k, v in cls.defaults.items())
-        print(f"  {name:18s} {cls.summary}" + (f"\n  {'':18s} params: {params}" if params else ""))
+        reason = not_default_reason(name)
+        print(f"  {name + (' *' if reason else ''):18s} {cls.summary}"   # one line each
+              + (f" ({len(cls.defaults)} parameters: list --params {name})" if params else "")
+              + (f"; not in the default sweep: {reason}" if reason else ""))
     from .config import read_toml
     from .registry import plant_file
 
@@ -100,8 +103,15 @@ def _cmd_list(args) -> int:
         print(f"  {name:26s} {table.data.get('description', '')} (fs {fs:g} Hz{band_text}, "
               f"builder {table.data.get('builder', '?')})" if isinstance(fs, (int, float)) else f"  {name}")
     print("suites:")
+    from .scenarios import load_suite
+
     for name in suite_names():
-        print(f"  {name}")
+        try:
+            s = load_suite(name)
+            kinds = ", ".join(f"{sum(t.kind == k for t in s.tests)} {k}" for k in dict.fromkeys(t.kind for t in s.tests))
+            print(f"  {name:14s} {s.description} (plant {s.plant or '?'}; {len(s.tests)} tests: {kinds})")
+        except BenchmarkError as exc:   # a broken suite file is named, the listing goes on
+            print(f"  {name:14s} (unreadable: {exc})")
     return 0
 
 
@@ -125,10 +135,10 @@ def _list_params(name: str) -> int:
 def _cmd_run(args) -> int:
     import pandas as pd
 
-    from .registry import algorithm_names
+    from .registry import default_algorithm_names
     from .runner import AlgorithmChoice, RunConfig, run_suite
 
-    names = args.algorithm or algorithm_names()
+    names = args.algorithm or default_algorithm_names()
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise UsageError("--algorithm", twice[0], "each algorithm once (it is given twice)")
@@ -137,10 +147,14 @@ def _cmd_run(args) -> int:
     choices = [AlgorithmChoice(n, typed_params(n, params[n])) for n in names]
     config = RunConfig(seed=args.seed, compiled=not args.interpreted, residual_bound=args.residual_bound,
                        save_traces=not args.no_traces, resume=not args.fresh)
-    counter = _terminal_counter(args.suite) if sys.stderr.isatty() and not args.verbose else None
-    frame = run_suite(args.suite, choices, plant=args.plant, plant_data=args.plant_data,
-                      own_model=args.own_model, out=args.out, tests=args.test,
-                      config=config, progress=print if args.verbose else None, counter=counter)
+    bar = progress_bar(args.suite, enabled=sys.stderr.isatty() and not args.quiet and not args.verbose)
+    try:
+        frame = run_suite(args.suite, choices, plant=args.plant, plant_data=args.plant_data,
+                          own_model=args.own_model, out=args.out, tests=args.test,
+                          config=config, progress=print if args.verbose else None, counter=bar)
+    finally:
+        if bar is not None:
+            bar.close()
     cols = [c for c in TERMINAL_COLUMNS if c in frame.columns]
     with pd.option_context("display.max_rows", None, "display.width", 200, "display.max_colwidth", 60):
         print(frame[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
@@ -159,19 +173,28 @@ def _cmd_run(args) -> int:
     return 0
 
 
-def _terminal_counter(label: str):
-    """A one-line progress display on a terminal: runs done of total, elapsed time and ETA."""
-    import time
+class _ProgressBar:
+    """A tqdm progress bar of a sweep, as the ``counter(done, total)`` callback of ``run_suite``."""
 
-    start = time.perf_counter()
+    def __init__(self, label: str, stream=None):
+        self.label, self.stream, self.bar = label, stream or sys.stderr, None
 
-    def show(done: int, total: int) -> None:
-        elapsed = time.perf_counter() - start
-        eta = f", ETA {elapsed / done * (total - done):.0f} s" if done else ""
-        end = "\n" if done == total else ""
-        print(f"\r{label}: {done}/{total} runs, {elapsed:.0f} s{eta}   ", end=end, file=sys.stderr, flush=True)
+    def __call__(self, done: int, total: int) -> None:
+        from tqdm import tqdm
 
-    return show
+        if self.bar is None:
+            self.bar = tqdm(total=total, desc=self.label, unit="run", file=self.stream, dynamic_ncols=True,
+                            leave=True)
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def progress_bar(label: str, enabled: bool, stream=None) -> _ProgressBar | None:
+    """The sweep's progress bar on a terminal (None when ``enabled`` is false: ``--quiet``, ``-v``, not a tty)."""
+    return _ProgressBar(Path(label).stem, stream) if enabled else None
 
 
 def _check_run_numbers(args) -> None:
@@ -264,6 +287,92 @@ def _cmd_bias(args) -> int:
     return 0
 
 
+def _cmd_plot(args) -> int:
+    from .plots import FIGURES, run_figures
+    from .store import find_run
+
+    for name in args.figure or ():
+        if name not in FIGURES:
+            from .errors import UnknownNameError
+
+            raise UnknownNameError("figure", name, FIGURES)
+    store, rid = find_run(args.results, args.run_id)
+    rec = store.read(rid)
+    folder = Path(args.out) if args.out else store.folder / "figures" / rid
+    written, skipped = run_figures(rec, folder, args.figure, formats=("png", "svg"))
+    for path in written:
+        print(f"wrote {path}")
+    for name, reason in skipped.items():
+        print(f"skipped {name}: {reason}")
+    if not written:
+        raise UsageError("plot", rid, "a run some figure can be drawn from (every figure was skipped)")
+    return 0
+
+
+def _cmd_report(args) -> int:
+    import time
+
+    from .report import write_reports
+
+    start = time.perf_counter()
+    written = write_reports(args.results, args.suite or None)
+    for path in written:
+        print(f"wrote {path}")
+    print(f"{len(written) - 1} report(s) in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from .compare import compare_folders, format_changes, run_all, write_tables
+
+    if args.tables:
+        if args.dirs:
+            raise UsageError("compare", " ".join(args.dirs), "either --tables or two folders, not both")
+        errors = run_all(args.suite, args.results, plant_data=args.plant_data) if args.run else {}
+        tables = write_tables(args.results, suites=args.suite, extra_errors=errors)
+        for name in tables:
+            print(f"wrote {Path(args.results) / 'compare' / name}.csv, .md")
+        print(f"wrote {Path(args.results) / 'compare' / 'overview'}.csv, .md")
+        return 0
+    if len(args.dirs) != 2:
+        raise UsageError("compare", " ".join(args.dirs) or "(none)", "two result folders DIR_A DIR_B (or --tables)")
+    if args.tolerance_db < 0 or args.tolerance_rel < 0:
+        raise UsageError("compare", "--tolerance-db/--tolerance-rel", "non-negative tolerances")
+    changes, notes = compare_folders(args.dirs[0], args.dirs[1], tol_db=args.tolerance_db,
+                                     tol_rel=args.tolerance_rel, algorithm_a=args.algorithm_a,
+                                     algorithm_b=args.algorithm_b)
+    print(format_changes(changes, notes, args.tolerance_db, args.tolerance_rel))
+    return 1 if args.fail_on_worse and any(c.verdict == "worse" for c in changes) else 0
+
+
+def _cmd_show(args) -> int:
+    import json
+
+    from .store import TraceStore, find_run, suite_stores
+
+    if args.list or not args.run_id:
+        for folder in suite_stores(args.results):
+            if args.run_id and args.run_id != folder.name:
+                continue
+            for rid in TraceStore(folder).run_ids():
+                print(rid)
+        return 0
+    store, rid = find_run(args.results, args.run_id)
+    rec = store.read(rid, traces=False)
+    print(f"run {rid}  ({store.path})")
+    for key in ("suite", "test_id", "algorithm_label", "plant", "plant_model", "noise_source", "seed", "fs",
+                "arb_bench_version", "git_commit", "computed_at", "diverged_at"):
+        print(f"  {key:18s} {rec.attrs.get(key, '')}")
+    print("spec:")
+    print("  " + json.dumps(rec.spec, indent=2, sort_keys=True, default=str).replace("\n", "\n  "))
+    print("metrics:")
+    for key, value in rec.row.items():
+        if key not in rec.spec and key not in ("params",):
+            print(f"  {key:22s} {value}")
+    print(f"diagnostics: {', '.join(sorted(rec.info)) or '(none)'}")
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (``error: ...``, exit status 2), like every other user error."""
 
@@ -279,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
     lst.add_argument("--params", metavar="ALGORITHM", help="every parameter of ALGORITHM: default, unit, range, meaning")
     run = sub.add_parser("run", help="run a suite and write its result tables")
     run.add_argument("suite")
-    run.add_argument("--algorithm", action="append", metavar="NAME", help="repeatable; default: all")
+    run.add_argument("--algorithm", action="append", metavar="NAME",
+                     help="repeatable; default: the default sweep (every algorithm but those marked * by list)")
     run.add_argument("--param", action="append", metavar="[NAME.]KEY=VALUE", help="algorithm parameter")
     run.add_argument("--plant", default=None, help="default: the plant the suite names")
     run.add_argument("--plant-data", metavar="DIR", help="folder of the official model files")
@@ -295,6 +405,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--fresh", action="store_true",
                      help="start the suite's results folder over (rows of every algorithm and test)")
     run.add_argument("-v", "--verbose", action="store_true", help="one line per finished run")
+    run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     check = sub.add_parser("check", help="check result tables against the regression thresholds")
     check.add_argument("suite", nargs="+", help="suite names or suite files (as for run)")
     check.add_argument("--results", default="results", metavar="DIR")
@@ -312,6 +423,31 @@ def build_parser() -> argparse.ArgumentParser:
     bias = sub.add_parser("bias", help="frequency estimates of RLS alone and of RLS/OE (level 1)")
     bias.add_argument("--plant-data", metavar="DIR")
     bias.add_argument("--param", action="append", metavar="KEY=VALUE", help="anbdo-multiq parameter")
+    plot = sub.add_parser("plot", help="figures of one stored run (PNG and SVG), from runs.h5 only")
+    plot.add_argument("run_id", metavar="RUN_ID", help="a run id (see 'show --list'), or a part matching one run")
+    plot.add_argument("--results", default="results", metavar="DIR")
+    plot.add_argument("--out", metavar="DIR", help="default: <results>/<suite>/figures/<run id>")
+    plot.add_argument("--figure", action="append", metavar="NAME", help="repeatable; default: every figure")
+    report = sub.add_parser("report", help="HTML report of suites (default: every suite with results) and index")
+    report.add_argument("suite", nargs="*")
+    report.add_argument("--results", default="results", metavar="DIR")
+    cmp_ = sub.add_parser("compare", help="DIR_A DIR_B: two result folders test by test; --tables: the "
+                                          "comparison tables of every suite (results/compare)")
+    cmp_.add_argument("dirs", nargs="*", metavar="DIR", help="two results folders (or suite folders)")
+    cmp_.add_argument("--tables", action="store_true", help="write <results>/compare/<suite>.csv/.md and the overview")
+    cmp_.add_argument("--run", action="store_true", help="with --tables: first run every default algorithm on every suite")
+    cmp_.add_argument("--suite", action="append", metavar="NAME", help="with --tables: only these suites (repeatable)")
+    cmp_.add_argument("--results", default="results", metavar="DIR")
+    cmp_.add_argument("--plant-data", default=None, metavar="DIR")
+    cmp_.add_argument("--tolerance-db", type=float, default=0.5, help="tolerance of dB metrics (default 0.5)")
+    cmp_.add_argument("--tolerance-rel", type=float, default=0.05, help="relative tolerance of other metrics (0.05)")
+    cmp_.add_argument("--algorithm-a", default=None, metavar="LABEL", help="compare this label of A ...")
+    cmp_.add_argument("--algorithm-b", default=None, metavar="LABEL", help="... with this label of B")
+    cmp_.add_argument("--fail-on-worse", action="store_true", help="exit status 1 when a metric got worse")
+    show = sub.add_parser("show", help="a stored run's spec and metrics (or --list the run ids)")
+    show.add_argument("run_id", metavar="RUN_ID", nargs="?", help="a run id, or a part matching one run")
+    show.add_argument("--results", default="results", metavar="DIR")
+    show.add_argument("--list", action="store_true", help="list the stored run ids (of suite RUN_ID if given)")
     return parser
 
 
@@ -320,7 +456,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         commands = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check, "inverse": _cmd_inverse,
-                    "bias": _cmd_bias, "describe": _cmd_describe}
+                    "bias": _cmd_bias, "describe": _cmd_describe, "plot": _cmd_plot, "report": _cmd_report,
+                    "show": _cmd_show, "compare": _cmd_compare}
         return commands[args.command](args)
     except BenchmarkError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -29,7 +29,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from .algorithms.base import Algorithm
     from .plant import Plant
 
-__all__ = ["register_algorithm", "algorithm_names", "algorithm_class", "make_algorithm",
+__all__ = ["register_algorithm", "algorithm_names", "default_algorithm_names", "not_default_reason",
+           "NOT_IN_DEFAULT_SWEEP", "algorithm_class", "make_algorithm",
            "register_plant_builder", "plant_builder_names", "plant_names", "plant_file", "load_plant",
            "suite_names", "DEFAULT_PLANT"]
 
@@ -70,6 +71,33 @@ def algorithm_names() -> list[str]:
     """Names of every registered algorithm, ``baseline`` first."""
     _discover()
     return sorted(_ALGORITHMS, key=lambda n: (n != "baseline", n))
+
+
+NOT_IN_DEFAULT_SWEEP: dict[str, str] = {
+    "anbdo-fir": "waterbed demonstration: its FIR Q diverges or saturates on most active-suspension tests "
+                 "(GA down to -83 dB); run it by name",
+}
+"""Registered algorithms left out of the default sweep, with the reason (``python -m benchmark list``
+shows it). A class can also leave it with ``in_default_sweep = False`` (and ``not_default_reason``)."""
+
+
+def not_default_reason(name: str) -> str:
+    """Why ``name`` is not in the default sweep, or ``""`` when it is."""
+    cls = algorithm_class(name)
+    if name in NOT_IN_DEFAULT_SWEEP:
+        return NOT_IN_DEFAULT_SWEEP[name]
+    if not getattr(cls, "in_default_sweep", True):
+        return str(getattr(cls, "not_default_reason", "")) or "left out of the default sweep by its class"
+    return ""
+
+
+def default_algorithm_names() -> list[str]:
+    """Names of the algorithms of the default sweep (``run`` without ``--algorithm``, ``make run-level*``,
+    ``make compare``): every registered algorithm without a :func:`not_default_reason`.
+
+    An algorithm left out (``anbdo-fir``, the waterbed demonstration) still runs by name.
+    """
+    return [n for n in algorithm_names() if not not_default_reason(n)]
 
 
 def algorithm_class(name: str) -> type["Algorithm"]:

@@ -4,7 +4,7 @@ Layout of ``<out>/<suite>/``::
 
     spec.json             frozen specification of the sweep (suite, plant, algorithms, seed)
     runs/<alg>/<test>.json one row per (algorithm, test), written when the run ends
-    traces/<alg>/<test>.npz  residual, control and diagnostics of the run
+    runs.h5               every run's traces (HDF5, written by :mod:`benchmark.store`)
     summary.csv           every row, one column per metric (units in the names)
     summary.md            the same as Markdown tables per test kind, laid out as
                           the tables of Chen & Tomizuka (2013)
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "from_plain", "save_trace", "load_trace",
+__all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "from_plain",
            "slug", "summary_frame", "write_summary", "markdown_summary", "DESCRIPTIVE_COLUMNS"]
 
 DESCRIPTIVE_COLUMNS = ("suite", "test_id", "test_kind", "tones_hz", "plant", "plant_model",
@@ -96,21 +96,6 @@ def from_plain(value):
 def write_json(path: Path, data) -> None:
     """Write plain data as JSON atomically (NaN written as null)."""
     atomic_write_text(path, json.dumps(_plain(data), indent=2, sort_keys=True, allow_nan=False) + "\n")
-
-
-def save_trace(path: Path, **arrays) -> None:
-    """Save named arrays as an ``.npz`` atomically (scalars become 0-d arrays)."""
-    import io
-
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **{k: np.asarray(v) for k, v in arrays.items()})
-    atomic_write_bytes(Path(path), buf.getvalue())
-
-
-def load_trace(path: Path) -> dict[str, np.ndarray]:
-    """Load a trace saved by :func:`save_trace` (plain arrays only, no pickles)."""
-    with np.load(path, allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
 
 
 def slug(text: str) -> str:

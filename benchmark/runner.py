@@ -2,13 +2,16 @@
 
 For each test the runner builds the disturbance and the noise once, simulates the
 open loop (baseline controller alone), the noise-only open loop and the closed loop
-of every algorithm, scores each pair and writes its row as soon as it is known.
+of every algorithm, scores each pair and writes its traces into the suite's HDF5
+store (``runs.h5``, :mod:`benchmark.store`) and its row as soon as it is known.
 A failing run (bad parameters, a diverging loop, an exception inside an algorithm)
 becomes a row with its ``error`` and the sweep goes on. Rows already on disk with
-the same specification key are reused, so a killed sweep resumes where it stopped.
+the same specification key (and whose traces are a finished group of the store) are
+reused, so a killed sweep resumes where it stopped.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -16,6 +19,7 @@ import os
 import platform
 import re
 import shutil
+import sys
 import time
 import traceback
 from datetime import datetime, timezone
@@ -30,12 +34,14 @@ from . import __version__
 from .algorithms.base import parameter_label
 from .errors import BenchmarkError, ConfigError
 from .plant import Plant, derive_rng
-from .registry import DEFAULT_PLANT, algorithm_class, algorithm_names, load_plant, make_algorithm, plant_file
+from .registry import (DEFAULT_PLANT, algorithm_class, algorithm_names, default_algorithm_names, load_plant,
+                       make_algorithm, plant_file)
 from .published import write_published
-from .results import from_plain, load_trace, save_trace, slug, write_json, write_summary
+from .results import from_plain, slug, write_json, write_summary
 from .scenarios import Suite, TestSpec, disturbance, load_suite
 from .scoring import score_test
 from .simulate import LoopInputs, loop_inputs, open_loop, simulate
+from .store import STORE_NAME, TraceStore, git_commit, run_id, sweep_lock
 
 __all__ = ["AlgorithmChoice", "RunConfig", "run_suite", "run_test", "resolve_plant", "PUBLISHED_SUITES"]
 
@@ -106,6 +112,7 @@ class _TestData:
     inputs: LoopInputs
     y_ol: np.ndarray
     y_noise: np.ndarray
+    p: np.ndarray | None = None
 
 
 def _prepare(plant: Plant, test: TestSpec, seed: int) -> _TestData:
@@ -113,7 +120,36 @@ def _prepare(plant: Plant, test: TestSpec, seed: int) -> _TestData:
     noise = plant.noise.sample(p.size, seed, test.test_id)
     inputs = loop_inputs(plant, p, noise)
     noise_only = loop_inputs(plant, np.zeros(p.size), noise)
-    return _TestData(inputs, open_loop(plant, inputs), open_loop(plant, noise_only))
+    return _TestData(inputs, open_loop(plant, inputs), open_loop(plant, noise_only), np.asarray(p, float))
+
+
+RESPONSE_POINTS = 2049
+"""Frequencies (0 to fs/2) at which the store keeps the plant's nominal and controller responses."""
+
+
+def plant_responses(plant: Plant, key: str) -> dict:
+    """The plant's nominal-model and controller frequency responses on a grid (for the store's plots)."""
+    f = np.linspace(0.0, plant.fs / 2, RESPONSE_POINTS)
+    nominal = plant.nominal.freq_response(f) if plant.nominal is not None else None
+    return {"plant_key": key, "plant": plant.name, "plant_model": plant.model_source, "fs": plant.fs,
+            "f_hz": f, "nominal": nominal, "controller": plant.controller.freq_response(f)}
+
+
+@dataclass
+class _Trace:
+    """What a finished run leaves for the store: its traces, diagnostics and design."""
+
+    arrays: dict
+    info: dict
+    design: dict
+    diverged_at: int
+    q_design: str = ""
+
+
+def _design_of(algorithm) -> dict:
+    """The nominal inverse an observer used (``z^-d M`` as SOS rows), when its state holds one."""
+    m_sos = getattr(getattr(algorithm, "_state", None), "m_sos", None)
+    return {"m_sos": np.asarray(m_sos, float)} if m_sos is not None and np.ndim(m_sos) == 2 else {}
 
 
 def _describe_row(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice, seed: int) -> dict:
@@ -160,13 +196,25 @@ def _health(result, plant: Plant, config: RunConfig) -> dict:
 
 
 def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice, data: _TestData,
-             config: RunConfig, trace_path: Path | None = None) -> dict:
-    """Simulate and score one (algorithm, test) pair; never raises for a failed run."""
+             config: RunConfig, trace: list | None = None) -> dict:
+    """Simulate and score one (algorithm, test) pair; never raises for a failed run.
+
+    Parameters
+    ----------
+    trace : list, optional
+        When given, a :class:`_Trace` of the run (when it produced traces) is appended to it.
+
+    Returns
+    -------
+    dict
+        The result row.
+    """
     row = _describe_row(suite, test, plant, choice, config.seed)
     row["error"] = ""
     t0 = time.perf_counter()
     result = None
     info: dict = {}
+    algorithm = None
     try:
         algorithm = make_algorithm(choice.name, **effective_params(suite, choice))
         row["params"] = json.dumps(algorithm.params, sort_keys=True)
@@ -195,14 +243,11 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
         row["error"] = f"{type(exc).__name__}: {exc}{where}".replace("\n", " ")
         row["health"] = "error"
     row["wall_s"] = time.perf_counter() - t0
-    if trace_path is not None and result is not None:
-        arrays = {"y": result.y, "u": result.u, "a": result.a, "fs": plant.fs,
-                  "diverged_at": result.diverged_at}
-        for key, value in info.items():
-            arr = np.asarray(value)
-            if arr.dtype.kind in "fiub":
-                arrays[f"info_{key}"] = arr
-        save_trace(trace_path, **arrays)
+    if trace is not None and result is not None:
+        kept = {k: v for k, v in info.items() if np.asarray(v).dtype.kind in "fiub"}
+        trace.append(_Trace({"y": result.y, "u": result.u, "a": result.a}, kept,
+                            _design_of(algorithm) if algorithm is not None else {}, int(result.diverged_at),
+                            str(getattr(algorithm, "design", "") or "")))
     return row
 
 
@@ -232,8 +277,12 @@ def _prepare_folder(folder: Path, out: str | Path) -> None:
     except OSError as exc:
         raise ConfigError(out, "(folder)", f"a writable results folder ({exc.strerror or exc}: "
                                            f"{exc.filename or folder})") from None
+
+
+def _remove_stale(folder: Path) -> None:
+    """Remove temporary files left by a writer killed before its rename (under the sweep lock)."""
     for stale in folder.rglob(".*.tmp"):
-        stale.unlink(missing_ok=True)  # left by a writer killed before its rename
+        stale.unlink(missing_ok=True)
 
 
 def _previous_spec(folder: Path) -> dict | None:
@@ -277,31 +326,34 @@ def _load_rows(folder: Path, suite: Suite) -> dict[tuple[str, str], dict]:
     return out
 
 
-def _reusable(row_path: Path, trace_path: Path, key: str, config: RunConfig) -> dict | None:
-    """The row on disk when it was computed with the same specification key (and its trace is readable)."""
+def _reusable(row_path: Path, finished: dict[str, str], rid: str, key: str, config: RunConfig) -> dict | None:
+    """The row on disk when it was computed with the same specification key and, when traces are
+    kept, its group in the store is finished with that key (a row whose traces are gone is recomputed)."""
     if not (config.resume and row_path.is_file()):
         return None
     try:
         old = json.loads(row_path.read_text())
         if not isinstance(old, dict) or old.get("spec_key") != key:
             return None
-        if config.save_traces:
-            load_trace(trace_path)  # raises if the trace is missing or unreadable: recompute
+        if config.save_traces and finished.get(rid) != key:
+            return None
         return {k: from_plain(v) for k, v in old.items()}
     except Exception:  # noqa: BLE001 - any damaged leftover (truncated zip, bad JSON ...) is recomputed
         return None
 
 
-def check_buildable(instances: dict, plant: Plant, test: TestSpec | None) -> None:
-    """Build every algorithm once on the plant before the sweep: a setting it cannot be built
-    with (a missing inverse file, a filter band beyond Nyquist ...) is one refusal, not an
-    error row per test. An algorithm that needs a nominal model the plant does not give is
-    left to its error rows."""
+def check_buildable(instances: dict, plant: Plant, test: TestSpec | None,
+                    overridden: set[str] | frozenset[str] = frozenset()) -> None:
+    """Build every algorithm the user gave settings to (``overridden`` labels) once on the plant
+    before the sweep: a setting it cannot be built with (a missing inverse file, a filter band
+    beyond Nyquist ...) is one refusal, not an error row per test. An algorithm run with its
+    defaults that cannot work on the plant (no nominal model, more harmonics than it handles)
+    is left to its error rows, which say why."""
     if test is None:
         return
     n = int(round(test.duration * plant.fs))
     for label, algorithm in instances.items():
-        if algorithm.requires_nominal and plant.nominal is None:
+        if label not in overridden or (algorithm.requires_nominal and plant.nominal is None):
             continue
         ctx = plant.loop_context(n, 0, log_interval=int(algorithm.params.get("log_interval", 1)))
         try:
@@ -339,7 +391,8 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
     suite : str or Suite
         Suite name (``scenarios/<name>.toml``), path, or a parsed suite.
     algorithms : sequence, optional
-        Names or :class:`AlgorithmChoice` objects; default every registered algorithm.
+        Names or :class:`AlgorithmChoice` objects; default the default sweep
+        (:func:`~benchmark.registry.default_algorithm_names`: every registered algorithm but ``anbdo-fir``).
     plant : str or Plant, optional
         Plant name or instance; default the plant the suite names (``[suite].plant``), else
         :data:`~benchmark.registry.DEFAULT_PLANT`. A plant that does not match the one the
@@ -374,23 +427,32 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
     check_algorithm_defaults(suite)
     selected = [suite.test(t) for t in dict.fromkeys(tests)] if tests else list(suite.tests)
     choices = [a if isinstance(a, AlgorithmChoice) else AlgorithmChoice(a)
-               for a in (algorithms or algorithm_names())]
+               for a in (algorithms or default_algorithm_names())]
     labels = [c.label for c in choices]
     if len(set(labels)) != len(labels):
         twice = next(lbl for lbl in labels if labels.count(lbl) > 1)
         raise ConfigError("algorithms", twice, "each algorithm (with its parameters) once")
     instances = {c.label: make_algorithm(c.name, **effective_params(suite, c)) for c in choices}  # fail early
-    check_buildable(instances, plant, selected[0] if selected else None)
+    check_buildable(instances, plant, selected[0] if selected else None, {c.label for c in choices if c.params})
     plant_key = _plant_fingerprint(plant)
     folder = results_folder(out, suite)
+    _prepare_folder(folder, out)
+    with sweep_lock(folder):   # a second sweep into the same folder is refused, never interleaved
+        _remove_stale(folder)
+        return _sweep(suite, plant, plant_key, folder, selected, choices, labels, instances, config,
+                      progress, counter)
+
+
+def _sweep(suite, plant, plant_key, folder, selected, choices, labels, instances, config, progress, counter):
+    """The sweep proper, under the folder's sweep lock (see :func:`run_suite`)."""
     previous = _previous_spec(folder)
     keep = _check_same_suite(folder, suite, previous, fresh=not config.resume)
-    _prepare_folder(folder, out)
     if not keep:
         if previous is not None and config.resume and progress:
             progress(f"{suite.name}: the suite's definition changed since the results in {folder}; starting over")
-        for sub in ("runs", "traces"):
+        for sub in ("runs", "traces"):   # traces/: the .npz traces of earlier versions
             shutil.rmtree(folder / sub, ignore_errors=True)
+        (folder / STORE_NAME).unlink(missing_ok=True)
     algorithms_spec = [{"name": c.name, "label": c.label, "overrides": c.params,
                         "params": instances[c.label].params} for c in choices]
     if keep and previous:
@@ -407,6 +469,10 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
     }
     write_json(folder / "spec.json", spec)
     table = _load_rows(folder, suite) if keep else {}
+    store = TraceStore(folder, notice=lambda line: print(line, file=sys.stderr))
+    finished = store.finished() if config.save_traces and config.resume else {}
+    plant_info = plant_responses(plant, plant_key) if config.save_traces else None
+    commit = git_commit() if config.save_traces else ""
     total, done = len(selected) * len(choices), 0
     if counter:
         counter(0, total)
@@ -419,8 +485,8 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
                            "code": code_digest(), "compiled": config.compiled,
                            "saturation_tolerance": config.saturation_tolerance})
             row_path = folder / "runs" / slug(choice.label) / f"{slug(test.test_id)}.json"
-            trace_path = folder / "traces" / slug(choice.label) / f"{slug(test.test_id)}.npz"
-            row = _reusable(row_path, trace_path, key, config)
+            rid = run_id(plant.name, suite.name, test.test_id, choice.label, config.seed)
+            row = _reusable(row_path, finished, rid, key, config)
             if row is None:
                 if data is None:
                     try:
@@ -431,11 +497,14 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
                     row = _describe_row(suite, test, plant, choice, config.seed)
                     row.update(error=f"test not prepared: {data}", wall_s=0.0, health="error")
                 else:
-                    row = run_test(suite, test, plant, choice, data, config,
-                                   trace_path if config.save_traces else None)
+                    traces: list = []
+                    row = run_test(suite, test, plant, choice, data, config, traces if config.save_traces else None)
                 row["spec_key"] = key
                 row["computed_at"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
-                write_json(row_path, row)
+                if config.save_traces and not isinstance(data, BenchmarkError) and traces:
+                    _store_run(store, rid, key, row, traces[0], suite, test, plant, plant_key, plant_info,
+                               data, config, commit)
+                write_json(row_path, row)   # after the traces: the row is the resume record
                 if progress:
                     status = f"ERROR {row['error']}" if row["error"] else (
                         f"GA {row.get('ga_db', float('nan')):6.2f} dB  DA {row.get('da_min_db', float('nan')):6.2f} dB"
@@ -453,3 +522,37 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
     if suite.name in PUBLISHED_SUITES:
         write_published(folder, frame, suite.name)
     return frame
+
+
+def _store_run(store: TraceStore, rid: str, key: str, row: dict, trace: _Trace, suite: Suite, test: TestSpec,
+               plant: Plant, plant_key: str, plant_info: dict, data: _TestData, config: RunConfig,
+               commit: str) -> None:
+    """Write one finished run's group into the suite's store (see :mod:`benchmark.store`)."""
+    spec = {"run_id": rid, "suite": suite.name, "suite_source": suite.tests[0].source_file if suite.tests else "",
+            "test": test.test_id, "test_kind": test.kind, "t_on": getattr(test, "t_on", None),
+            "t_off": getattr(test, "t_off", None), "tones_hz": test.tones_label,
+            "test_definition": _test_definition(test),
+            "algorithm": row["algorithm"], "algorithm_label": row["algorithm_label"],
+            "params": json.loads(row["params"]), "plant": plant.describe(), "seed": config.seed,
+            "compiled": config.compiled, "residual_bound": config.residual_bound,
+            "saturation_tolerance": config.saturation_tolerance, "metrics_settings": suite.metrics.to_data(),
+            "specification": dict(suite.specification)}
+    data_key = _digest({"suite": suite.to_data(), "plant": plant_key, "seed": config.seed, "test": test.test_id})
+    store.write_run(
+        rid, key=key, arrays=trace.arrays, info=trace.info, design=trace.design, plant=plant_info,
+        test={"test_id": test.test_id, "data_key": data_key, "fs": plant.fs, "y_ol": data.y_ol,
+              "y_noise": data.y_noise, "disturbance": data.p if data.p is not None else np.zeros(data.y_ol.size)},
+        attrs={"spec": spec, "row": {k: v for k, v in row.items() if k != "spec_key"}, "suite": suite.name,
+               "arb_bench_version": __version__, "git_commit": commit, "code_digest": code_digest(),
+               "seed": int(config.seed), "plant": plant.name, "plant_model": plant.model_source,
+               "noise_source": plant.noise_source, "output_unit": plant.output_unit, "fs": float(plant.fs),
+               "diverged_at": trace.diverged_at, "test_id": test.test_id, "test_kind": test.kind,
+               "algorithm": row["algorithm"], "algorithm_label": row["algorithm_label"], "plant_key": plant_key,
+               "q_design": trace.q_design, "computed_at": row.get("computed_at", "")})
+
+
+def _test_definition(test: TestSpec) -> dict:
+    """The expanded test (segments, components, windows) as plain data, for a run's spec."""
+    data = {f.name: getattr(test, f.name) for f in dataclasses.fields(test) if f.name not in ("metrics",)}
+    return json.loads(json.dumps(data, default=lambda v: dataclasses.asdict(v) if dataclasses.is_dataclass(v)
+                                 else str(v)))

@@ -12,7 +12,10 @@ Columns by test form:
   ``test.da_tones_hz``), ``ma_db``, ``ma_hz``, ``e2_residual``, ``e2_transient``,
   ``max_abs_e``, ``sigma3_ol``, ``sigma3_cl``, ``sigma3_reduction_pct`` and, with a
   specification, ``bsi_ga_pct``, ``bsi_da_pct``, ``bsi_ma_pct``;
-* ``simple_step``: ``t_ratio``, ``t_score_pct``, ``transient_duration_s``, ``bsi_pct``;
+* ``simple_step``: ``t_ratio``, ``t_score_pct``, ``transient_duration_s``, ``bsi_t_pct``, ``bsi_pct``;
+* with a specification, ``bsi_zero_reason``: a test whose GA is negative scores 0 on every
+  ``bsi_*`` criterion and says why here (the cannot-score rule of
+  :mod:`benchmark.satisfaction`, which also zeroes saturated / diverged runs in the tables);
 * ``step_change``: ``step<j>_hz``, ``e2_step<j>``, ``max_abs_step<j>``;
 * ``chirp``: ``ms_up``, ``ms_down``, ``max_abs_up``, ``max_abs_down``;
 * a general test with harmonic sets on at ``t_off`` (one fundamental ``f0``), over the
@@ -133,8 +136,9 @@ def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
         row["transient_duration_s"] = m.transient_duration(y_cl, fs, t_on=t_on, t_end=t_off,
                                                            sigma_window_s=ms.residual_window_s)
         if spec:
+            row["bsi_t_pct"] = row["t_score_pct"]
             row["bsi_pct"] = m.benchmark_satisfaction_pct(
-                [row["t_score_pct"], row["bsi_ga_pct"], row["bsi_da_pct"], row["bsi_ma_pct"]])
+                [row["bsi_t_pct"], row["bsi_ga_pct"], row["bsi_da_pct"], row["bsi_ma_pct"]])
     elif test.kind == "step_change" and not test.is_general:
         for j, (t_step, label) in enumerate(test.transitions(), start=1):
             seg_end = min(t_step + ms.step_energy_window_s, t_off)
@@ -147,4 +151,22 @@ def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
             row[f"max_abs_{direction}"] = m.max_abs(y_cl, fs, start, end)
     if test.harmonic_components:
         row.update(_harmonic(test, fs, y_ol, y_cl, ms))
+    if spec:
+        _cannot_score(row)
     return row
+
+
+def _cannot_score(row: dict) -> None:
+    """A run that made things worse (negative GA) scores 0 on every criterion (``bsi_zero_reason``).
+
+    The transient score ``t_score_pct`` stays the raw ``transient_evaluation.m`` percentage;
+    ``bsi_t_pct`` is the criterion as scored. The saturated / diverged health of a run is
+    known after scoring; :mod:`benchmark.satisfaction` applies it to the tables.
+    """
+    ga = row.get("ga_db", math.nan)
+    row["bsi_zero_reason"] = ""
+    if math.isfinite(ga) and ga < 0.0:
+        row["bsi_zero_reason"] = f"negative GA ({ga:.1f} dB): the loop amplified the residual"
+        for key in ("bsi_t_pct", "bsi_ga_pct", "bsi_da_pct", "bsi_ma_pct", "bsi_pct"):
+            if key in row:
+                row[key] = 0.0

@@ -4,13 +4,14 @@ Every test that runs a loop runs on every registered plant, with that plant's sh
 conformance suite (:data:`SHORT_SUITES`; a plant added without one fails
 ``test_every_plant_has_a_conformance_suite``).
 """
+import functools
 import inspect
 
 import numpy as np
 import pytest
 
 from benchmark.algorithms.base import Algorithm, KernelAlgorithm, LoopContext
-from benchmark.errors import UnknownNameError
+from benchmark.errors import BenchmarkError, UnknownNameError
 from benchmark.plant import closed_loop_poles
 from benchmark.registry import algorithm_class, algorithm_names, load_plant, plant_names, suite_names
 from benchmark.runner import AlgorithmChoice, run_suite
@@ -119,8 +120,33 @@ def test_every_parameter_is_documented(name):
         assert spec.doc and spec.violation(default) is None, (key, default, spec)
 
 
+EXPECTED_REFUSALS = {
+    ("yk-fir", "hdd-vcm"), ("yk-fir", "hdd-vcm-lt"), ("yk-fir", "hdd-vcm-ht"),  # 58 harmonics: Q too long
+}
+"""(algorithm, plant) pairs where the algorithm declares it cannot work: its rows are errors saying why."""
+
+
+@functools.lru_cache(maxsize=None)
+def refusal(name: str, plant_name: str) -> str:
+    """The one-line reason the algorithm gives for not running on the plant ("" when it runs)."""
+    plant = load_plant(plant_name)
+    try:
+        algorithm_class(name)().reset(plant.loop_context(int(plant.fs), 0))
+    except BenchmarkError as exc:
+        return str(exc)
+    return ""
+
+
+def skip_if_refused(name, plant):
+    reason = refusal(name, plant.name)
+    if reason:
+        assert (name, plant.name) in EXPECTED_REFUSALS, f"{name} refuses {plant.name}: {reason}"
+        pytest.skip(f"{name} declares it cannot run on {plant.name}: {reason}")
+
+
 @pytest.mark.parametrize("name", ALGORITHMS)
 def test_algorithm_runs_deterministically(name, plant, y_ext):
+    skip_if_refused(name, plant)
     a = simulate(plant, algorithm_class(name)(), y_ext, seed=5)
     b = simulate(plant, algorithm_class(name)(), y_ext, seed=5)
     assert a.diverged_at == -1 and np.isfinite(a.y).all() and np.isfinite(a.u).all()
@@ -134,6 +160,7 @@ def test_algorithm_runs_deterministically(name, plant, y_ext):
 
 @pytest.mark.parametrize("name", [n for n in ALGORITHMS if issubclass(algorithm_class(n), KernelAlgorithm)])
 def test_compiled_matches_interpreted(name, plant, y_ext):
+    skip_if_refused(name, plant)
     # interpreted runs are slow: 3 s (at most 8000 samples) covers onset and adaptation
     n = min(int(3 * plant.fs), 8000)
     short = type(y_ext)(y_ext.y_ext[:n], None if y_ext.d_in is None else y_ext.d_in[:n])
@@ -147,6 +174,10 @@ def test_compiled_matches_interpreted(name, plant, y_ext):
 def test_algorithm_scored_on_every_kind(name, plant, tmp_path):
     frame = run_suite(SHORT_SUITES[plant.name](), [AlgorithmChoice(name)], plant=plant, out=tmp_path,
                       progress=None)
+    if (name, plant.name) in EXPECTED_REFUSALS:   # never a silent gap: every row says why
+        assert refusal(name, plant.name) and (frame["error"] != "").all() and len(frame) == 3
+        assert (frame["health"] == "error").all(), frame["health"].tolist()
+        return
     assert (frame["error"] == "").all(), frame["error"].tolist()
     assert np.isfinite(frame[["ga_db", "da_min_db", "ma_db", "e2_residual"]].to_numpy(float)).all()
 

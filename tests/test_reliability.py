@@ -24,7 +24,7 @@ from benchmark.config import data_dir, read_toml
 from benchmark.errors import BenchmarkError, ConfigError
 from benchmark.plants.gipsa import build_gipsa
 from benchmark.registry import load_plant
-from benchmark.results import load_trace
+from benchmark.store import TraceStore
 from benchmark.runner import RunConfig, run_suite
 from benchmark.scenarios import Suite
 
@@ -126,14 +126,16 @@ def test_same_seed_same_arrays(tmp_path):
     for out in ("a", "b"):
         run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path / out, progress=None,
                   config=RunConfig(seed=11))
-    for trace in (tmp_path / "a" / "short" / "traces" / "baseline").glob("*.npz"):
-        a, b = load_trace(trace), load_trace(tmp_path / "b" / "short" / "traces" / "baseline" / trace.name)
+    ids = TraceStore(tmp_path / "a" / "short").run_ids()
+    assert len(ids) == 3 and ids == TraceStore(tmp_path / "b" / "short").run_ids()
+    for rid in ids:
+        a, b = (TraceStore(tmp_path / o / "short").read(rid).arrays for o in ("a", "b"))
         np.testing.assert_array_equal(a["y"], b["y"])
         np.testing.assert_array_equal(a["u"], b["u"])
     run_suite(short_suite(), ["baseline"], plant=plant, out=tmp_path / "c", progress=None,
               config=RunConfig(seed=12))
-    a = load_trace(tmp_path / "a" / "short" / "traces" / "baseline" / "step-70.npz")
-    c = load_trace(tmp_path / "c" / "short" / "traces" / "baseline" / "step-70.npz")
+    a = TraceStore(tmp_path / "a" / "short").read(f"{plant.name}__short__step-70__baseline__s11").arrays
+    c = TraceStore(tmp_path / "c" / "short").read(f"{plant.name}__short__step-70__baseline__s12").arrays
     assert not np.array_equal(a["y"], c["y"])  # the seed reaches the generated noise
 
 
@@ -167,9 +169,13 @@ def test_killed_sweep_resumes(tmp_path):
     assert done.returncode == 0, done.stderr
     frame = pd.read_csv(out / "killme" / "summary.csv")
     assert len(frame) == 48 and frame["test_id"].is_unique and (frame["error"].isna() | (frame["error"] == "")).all()
+    store = TraceStore(out / "killme")
+    ids = store.run_ids()
+    assert len(ids) == 48, "every run has exactly one finished group in runs.h5"
     for test_id in frame["test_id"]:
-        trace = load_trace(out / "killme" / "traces" / "baseline" / f"{test_id}.npz")
-        assert trace["y"].shape == (7200,) and np.isfinite(trace["y"]).all()
+        rec = store.read(f"gipsa-active-suspension__killme__{test_id}__baseline__s0")
+        assert rec.arrays["y"].shape == (7200,) and np.isfinite(rec.arrays["y"]).all()
+        assert rec.row["test_id"] == test_id and rec.attrs["finished"] == rec.attrs["spec_key"]
         json.loads((out / "killme" / "runs" / "baseline" / f"{test_id}.json").read_text())
     assert not list(out.rglob("*.tmp")), "temporary files left behind"
 

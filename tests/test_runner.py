@@ -7,7 +7,7 @@ import pytest
 
 from benchmark.algorithms.base import Algorithm
 from benchmark.registry import _ALGORITHMS, load_plant, register_algorithm
-from benchmark.results import load_trace
+from benchmark.store import TraceStore, run_id
 from benchmark.runner import AlgorithmChoice, RunConfig, run_suite
 
 from helpers import short_suite
@@ -59,8 +59,10 @@ def test_baseline_rows(tmp_path, plant):
     assert len(on_disk) == 3 and (tmp_path / "short" / "summary.md").read_text().count("| baseline |") >= 2
     spec = json.loads((tmp_path / "short" / "spec.json").read_text())
     assert spec["seed"] == 0 and spec["plant"]["plant_model"] == plant.model_source
-    trace = load_trace(tmp_path / "short" / "traces" / "baseline" / "step-70.npz")
-    assert trace["y"].shape == (7200,) and float(trace["fs"]) == 800.0
+    rec = TraceStore(tmp_path / "short").read(run_id(plant.name, "short", "step-70", "baseline", 0))
+    assert rec.arrays["y"].shape == (7200,) and rec.fs == 800.0
+    np.testing.assert_array_equal(rec.arrays["y"], rec.arrays["y_ol"])   # baseline: closed = open loop
+    assert rec.arrays["t"][-1] == pytest.approx(7199 / 800.0) and rec.row["ga_db"] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_error_rows_do_not_sink_the_sweep(tmp_path, plant, gain_algorithm):
@@ -74,8 +76,9 @@ def test_error_rows_do_not_sink_the_sweep(tmp_path, plant, gain_algorithm):
     assert big["error"].str.contains("diverged").all(), big["error"].tolist()
     assert (frame[frame["algorithm"] == "baseline"]["error"] == "").all()
     # the partial trace of a diverged run is kept
-    tr = load_trace(tmp_path / "short" / "traces" / "test-gain_nan_at=2000" / "step-70.npz")
-    assert int(tr["diverged_at"]) == 1999 and np.isfinite(tr["y"][:1999]).all()
+    tr = TraceStore(tmp_path / "short").read(run_id(plant.name, "short", "step-70", "test-gain[nan_at=2000]", 0))
+    assert int(tr.attrs["diverged_at"]) == 1999 and np.isfinite(tr.arrays["y"][:1999]).all()
+    assert "diverged" in tr.row["error"]
 
 
 def test_static_gain_is_scored(tmp_path, plant, gain_algorithm):

@@ -1,0 +1,214 @@
+"""Direct adaptive Youla-Kucera regulator with an FIR Q-parameter (``yk-fir``).
+
+The GIPSA entry of the adaptive-regulation benchmark and its precursors (Landau,
+Constantinescu & Rey, "Adaptive narrow band disturbance rejection applied to an active
+suspension - an internal model principle approach", Automatica 41, 2005; Landau, Alma,
+Martinez & Buche, IEEE TCST 19, 2011). With the nominal model ``G = B/A`` (``B`` holds the
+delay) and a central controller ``R0/S0`` stabilising it (closed-loop poles
+``P = A S0 + B R0``), every stabilising controller is ``(R0 + A Q) / (S0 - B Q)``; the
+internal-model principle asks ``S0 - B Q`` to contain the disturbance model, and the
+*direct* scheme adapts the FIR ``Q(q^-1) = theta_0 + theta_1 q^-1 + ... + theta_{nq-1}
+q^{-nq+1}`` without identifying the disturbance: with ``w = A y - B u`` (the disturbance
+seen through ``A``), ``w1 = (S0/P) w`` and ``wf = (B/P) w``, the closed-loop residual is
+``y(k) = w1(k) - theta' phi(k)``, ``phi(k) = (wf(k), ..., wf(k - nq + 1))`` (exact for a
+constant ``Q`` and the nominal model), a linear regression whose least-squares solution
+is the ``Q`` that minimises the residual; it is solved recursively (RLS with forgetting,
+regressor normalised by its running power, trace of the gain bounded). The minimum length
+for ``n`` tones is ``nq = 2 n`` (the internal model ``S0 - B Q`` has ``2 n`` constraints); the
+default is ``2 n + 14`` (see :data:`Q_EXTRA`).
+
+Central controller (pole placement). The closed loop with ``Q = 0`` has the poles
+``P = A S0 + B R0``. The harness's loop already holds the plant's baseline controller
+``C = R0/S0`` (``LoopContext.controller``), and the scheme takes it as the central
+controller; its sensitivity functions are the baseline loop's,
+``S_yp = A S0 / P`` and ``S_up = -A R0 / P``, and with ``Q`` they become
+``S_yp = A (S0 - B Q) / P``, ``S_up = -A (R0 + A Q) / P``.
+
+* Active suspension (``gipsa-active-suspension``): the secondary path is stable and its
+  baseline controller is ``R0 = 0, S0 = 1``: the pole-placement solution of
+  ``A S0 + B R0 = P`` with the closed-loop poles placed at the open-loop poles of the
+  secondary path (``P = A``; degrees ``n_S0 = 0``, ``n_R0 = 0``). Then ``w = A (y - G u)``,
+  ``w1 = y - G u`` (the disturbance estimate), ``wf = G w1``, and the sensitivity is
+  ``S_yp = 1 - G Q``: 0 dB everywhere without ``Q``; with ``Q`` a notch at each tone and the
+  waterbed ``|1 - G Q|`` elsewhere (what ``ma_db`` measures). This is **not** the
+  GIPSA team's own central controller (pole placement with auxiliary poles and fixed
+  parts, not public): the difference is documented, not hidden.
+* Test stage and wafer stage: the central controller is the plant's PD-lead / PID baseline
+  (its closed-loop poles ``P`` are the baseline loop's). The controller is run as
+  ``S0 u = -R0 y - Q w`` on the applied controls, so an integrating ``S0`` (the wafer stage's
+  PID) stays inside the loop.
+
+The per-sample recursion is :func:`benchmark.algorithms._yk_kernels.yk_step`. Needs the
+nominal model (``requires_nominal``).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..lti import DiscreteTF, sos_from_tf, sos_is_stable
+from ..registry import register_algorithm
+from . import _yk_kernels as K
+from ._anbdo_kernels import with_delay
+from .base import KernelAlgorithm, LoopContext, Param
+
+__all__ = ["YKFir", "central_polynomials", "sensitivity"]
+
+MAX_Q_LEN = 64
+"""Longest FIR Q accepted."""
+Q_EXTRA = 14
+"""Coefficients beyond the internal-model minimum ``2 n`` in the default Q length. With the minimum
+the least-squares Q has no freedom left to keep ``|1 - G Q|`` low away from the tones: on the
+official GIPSA models, level 1, 2 coefficients give DA 23-26 dB and MA 12-16 dB (at 280 Hz);
+16 give DA 37-54 dB in mid-band (step-95, next to the 98.5 Hz anti-resonance, stays poor)."""
+
+
+def _trim(p: np.ndarray) -> np.ndarray:
+    p = np.asarray(p, dtype=float)
+    nz = np.flatnonzero(np.abs(p) > 0.0)
+    return p[: nz[-1] + 1] if nz.size else np.zeros(1)
+
+
+def central_polynomials(nominal: DiscreteTF, controller: DiscreteTF) -> dict[str, np.ndarray]:
+    """``A``, ``B`` (with its delay), ``R0``, ``S0`` and ``P = A S0 + B R0``, ascending in z^-1, ``A[0] = S0[0] = 1``."""
+    a = _trim(nominal.a)
+    b = _trim(nominal.b) / a[0]
+    a = a / a[0]
+    s0 = _trim(controller.a)
+    r0 = _trim(controller.b) / s0[0]
+    s0 = s0 / s0[0]
+    n = max(a.size + s0.size, b.size + r0.size) - 1
+    p = np.zeros(n)
+    p[: a.size + s0.size - 1] += np.convolve(a, s0)
+    p[: b.size + r0.size - 1] += np.convolve(b, r0)
+    return {"A": a, "B": b, "R0": r0, "S0": s0, "P": _trim(p)}
+
+
+def sensitivity(poly: dict[str, np.ndarray], q: np.ndarray, f_hz, fs: float) -> tuple[np.ndarray, np.ndarray]:
+    """Output and input sensitivities ``S_yp = A (S0 - B Q) / P``, ``S_up = -A (R0 + A Q) / P`` at ``f_hz``."""
+    z1 = np.exp(-2j * np.pi * np.asarray(f_hz, dtype=float) / fs)
+
+    def ev(c):
+        return np.polyval(np.asarray(c, dtype=float)[::-1], z1)
+
+    a, b, r0, s0, p = (ev(poly[k]) for k in ("A", "B", "R0", "S0", "P"))
+    qv = ev(q) if np.size(q) else 0.0
+    return a * (s0 - b * qv) / p, -a * (r0 + a * qv) / p
+
+
+@register_algorithm
+class YKFir(KernelAlgorithm):
+    """Direct adaptive Youla-Kucera regulator, FIR Q, central controller = the plant's baseline (pole placement)."""
+
+    name = "yk-fir"
+    summary = "direct adaptive Youla-Kucera regulator, FIR Q (Landau et al. 2005/2011), RLS on the YK regression"
+    requires_nominal = True
+    defaults: dict[str, Any] = {
+        "n": 1,
+        "q_len": 0,
+        "memory_s": 2.0,
+        "power_tau_s": 0.5,
+        "f0": 1.0,
+        "f_max": 10.0,
+        "theta_max": 1e6,
+        "start_s": 0.5,
+        "fallback_db": 20.0,
+        "fallback_tau_samples": 8,
+        "fallback_holdoff_s": 1.0,
+        "fallback_max": 3,
+    }
+    parameter_docs = {
+        "n": Param("number of tones the Q must reject (sets the default Q length 2 n)", "", 1, 32),
+        "q_len": Param("number of FIR Q coefficients (0: 2 n + 14; the internal-model minimum is 2 n)", "", 0,
+                       MAX_Q_LEN),
+        "memory_s": Param("memory of the RLS (forgetting 1 - 1/(memory fs))", "s", 0.0, 1e4, open_low=True),
+        "power_tau_s": Param("time constant of the power normalising the regressor", "s", 0.0, 100.0,
+                             open_low=True),
+        "f0": Param("initial adaptation gain (identity times f0), in units of 1 / E[wf^2]", "", 0.0, 1e12,
+                    open_low=True),
+        "f_max": Param("bound on the trace of the adaptation gain, in units of 1 / E[wf^2]", "", 0.0, 1e15,
+                       open_low=True),
+        "theta_max": Param("bound on each Q coefficient's magnitude", "", 0.0, 1e12, open_low=True),
+        "start_s": Param("adaptation starts at this time (after the regressor's power estimate has settled: "
+                         "from t = 0 the first samples, wf = 0 through the delay of B, throw Q far off and the "
+                         "wafer-stage loop diverged within 0.02 s)", "s", 0.0, 1e4),
+        "fallback_db": Param("supervision: fall back to Q = 0 when the residual's fast power exceeds the "
+                             "fast power of the nominal residual without Q (w1) by this much", "dB", 0.0, 200.0,
+                             open_low=True),
+        "fallback_tau_samples": Param("time constant of that fast residual power", "samples", 1, 10**6),
+        "fallback_holdoff_s": Param("adaptation held off this long after a fallback", "s", 0.0, 1e4),
+        "fallback_max": Param("after this many fallbacks the adaptation stays off (Q = 0)", "", 1, 1000),
+    }
+
+    def q_length(self) -> int:
+        """Number of FIR Q coefficients used."""
+        return int(self.params["q_len"]) or 2 * int(self.params["n"]) + Q_EXTRA
+
+    def build(self, context: LoopContext):
+        """Design the regressor filters from the nominal model and the central controller."""
+        where = f"algorithm {self.name}"
+        nom = context.nominal
+        if nom is None:
+            raise ConfigError(where, "nominal model",
+                              f"a nominal model of the control path (plant {context.plant or '?'} gives none)")
+        p = self.params
+        fs = float(context.fs)
+        poly = central_polynomials(nom, context.controller)
+        self.poly = poly
+        nq = self.q_length()
+        if len(context.harmonics_hz) and 2 * len(context.harmonics_hz) > MAX_Q_LEN:
+            raise ConfigError(where, "harmonics", f"at most {MAX_Q_LEN // 2} tones: plant {context.plant or '?'} "
+                                                  f"declares {len(context.harmonics_hz)} harmonics (a FIR Q of "
+                                                  f"{2 * len(context.harmonics_hz)}+ coefficients)")
+        if nq > MAX_Q_LEN:
+            raise ConfigError(where, "n", f"at most {MAX_Q_LEN // 2} tones (a Q of at most {MAX_Q_LEN} coefficients), "
+                                          f"got a Q of {nq}")
+        if poly["B"].size < 2 or not np.any(poly["B"][1:]) or abs(poly["B"][0]) > 0.0:
+            raise ConfigError(where, "nominal model", "a strictly proper nominal model (B with its delay)")
+        d1, w1_sos = sos_from_tf(poly["S0"], poly["P"])
+        if not sos_is_stable(w1_sos):
+            raise ConfigError(where, "central controller",
+                              f"one stabilising the nominal model of plant {context.plant or '?'} (A S0 + B R0 unstable)")
+        d2, wf_sos = sos_from_tf(poly["B"], poly["P"])
+        ctrl = context.controller
+        c_sos = (np.ascontiguousarray(with_delay(ctrl.sos, ctrl.delay)) if not ctrl.is_zero
+                 else np.array([[0.0, 0.0, 0.0, 1.0, 0.0, 0.0]]))      # C y, as the harness computes it
+        w1_sos = np.ascontiguousarray(with_delay(w1_sos, d1))
+        wf_sos = np.ascontiguousarray(with_delay(wf_sos, d2))
+        na, nb = poly["A"].size - 1, poly["B"].size - 1
+        P = np.zeros(K.NP)
+        P[K.P_LAMBDA] = 1.0 - 1.0 / (float(p["memory_s"]) * fs)
+        P[K.P_C_POW] = 1.0 - math.exp(-1.0 / (float(p["power_tau_s"]) * fs))
+        P[K.P_F_MAX] = float(p["f_max"])
+        P[K.P_THETA_MAX] = float(p["theta_max"])
+        P[K.P_C_FAST] = 1.0 - math.exp(-1.0 / float(p["fallback_tau_samples"]))
+        P[K.P_FALLBACK] = 10.0 ** (float(p["fallback_db"]) / 10.0)
+        P[K.P_F0] = float(p["f0"])
+        PI = np.zeros(K.NPI, np.int64)
+        PI[K.PI_NQ], PI[K.PI_NA], PI[K.PI_NB] = nq, na, nb
+        PI[K.PI_NLOG] = int(context.n_log)
+        PI[K.PI_LOG_INTERVAL] = int(context.log_interval)
+        PI[K.PI_START] = int(round(float(p["start_s"]) * fs))
+        PI[K.PI_HOLDOFF] = int(round(float(p["fallback_holdoff_s"]) * fs))
+        PI[K.PI_FALLBACK_MAX] = int(p["fallback_max"])
+        S = np.zeros(K.NS)
+        r0, s0 = poly["R0"], poly["S0"]
+        state = (P, PI, S, np.ascontiguousarray(poly["A"]), np.ascontiguousarray(poly["B"]),
+                 np.zeros(max(na, r0.size - 1) + 1), np.zeros(max(nb, s0.size - 1, 1)), w1_sos,
+                 np.zeros((w1_sos.shape[0], 2)), wf_sos, np.zeros((wf_sos.shape[0], 2)), c_sos,
+                 np.zeros((c_sos.shape[0], 2)), np.zeros(nq), np.eye(nq) * float(p["f0"]), np.zeros(nq),
+                 np.zeros(nq), np.zeros(nq), np.full((int(context.n_log), nq), np.nan),
+                 np.ascontiguousarray(r0) if np.any(r0) else np.zeros(0), np.ascontiguousarray(s0))
+        self._nq = nq
+        return K.yk_step, state
+
+    def info(self) -> dict[str, np.ndarray]:
+        """Logged Q coefficients (one row every ``log_interval`` samples) and the final Q."""
+        st = self._state
+        rows = min(-(-int(st[2][K.S_K]) // int(st[1][K.PI_LOG_INTERVAL])), st[18].shape[0])
+        return {"theta": st[18][:rows].copy(), "final_theta": st[13].copy(),
+                "log_interval": int(st[1][K.PI_LOG_INTERVAL]), "max_abs_a": float(st[2][K.S_AMAX]),
+                "n_fallbacks": float(st[2][K.S_N_FALLBACK])}

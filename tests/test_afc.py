@@ -1,0 +1,111 @@
+"""The classical AFC peer (``afc``): Bodson's AFC with the nominal response and Nehorai's ANF.
+
+Numbers are measured values with a margin: official GIPSA models (level 1), the test stage, and
+analytic cases of the nominal response and the kernel.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from benchmark.algorithms.afc import AFC, nominal_loop_response
+from benchmark.errors import ConfigError
+from benchmark.lti import DiscreteTF
+from benchmark.registry import load_plant, make_algorithm
+from benchmark.runner import RunConfig, run_suite
+from benchmark.scenarios import Suite
+
+pytestmark = pytest.mark.filterwarnings("ignore::numba.NumbaPerformanceWarning")
+
+
+def stage_suite(tones=((40.0,), (70.0,)), n=1):
+    return Suite.from_data({
+        "suite": {"name": "peer-stage", "description": "test-stage peers", "amplitude": 1.0, "duration": 8.0},
+        "algorithm_defaults": {"n": n},
+        "metrics": {"ga_window_s": 2.0, "psd_window_before_off_s": [2.0, 0.0],
+                    "transient_window_after_on_s": [2.0, 3.0], "residual_window_s": 2.0,
+                    "transient_energy_window_s": 2.0},
+        "simple_step": {"t_on": 1.0, "t_off": 7.0, "tones_hz": [list(t) for t in tones]},
+    }, origin="tests/test_afc.py")
+
+
+def test_nominal_loop_response_is_g_over_one_plus_gc():
+    g = DiscreteTF(np.array([0.0, 0.5]), np.array([1.0, -0.5]), 100.0)
+    c = DiscreteTF(np.array([0.2]), np.array([1.0]), 100.0)
+    f = np.array([1.0, 10.0, 25.0])
+    z1 = np.exp(-2j * np.pi * f / 100.0)
+    gv = 0.5 * z1 / (1 - 0.5 * z1)
+    assert np.allclose(nominal_loop_response(g, c, f), gv / (1 + 0.2 * gv), atol=1e-12)
+    zero = DiscreteTF(np.array([0.0]), np.array([1.0]), 100.0)
+    assert np.allclose(nominal_loop_response(g, zero, f), gv, atol=1e-12)
+
+
+def test_afc_needs_a_nominal_model_and_refuses_bad_settings():
+    assert AFC.requires_nominal
+    with pytest.raises(ConfigError, match="tau_s"):
+        make_algorithm("afc", tau_s=0.0)
+    plant = load_plant("test-stage")
+    alg = make_algorithm("afc", init_hz=(40.0, 50.0))
+    with pytest.raises(ConfigError, match="init_hz.*2 frequencies|1 frequencies"):
+        alg.reset(plant.loop_context(1000))
+
+
+def test_afc_known_tone_converges_on_the_test_stage():
+    """Known frequency (adapt=false): the residual tone decays with the time constant tau_s."""
+    f = run_suite(stage_suite(((40.0,),)), [("afc")], plant="test-stage", out="/tmp/arb-test-afc",
+                  config=RunConfig(save_traces=False, resume=False), progress=None)
+    row = f.iloc[0]
+    assert row["error"] == "" and row["health"] == "ok"
+    assert row["ga_db"] > 90.0          # measured 100.8 dB (noise 1e-9 m)
+    assert row["da_min_db"] > 45.0      # measured 50.4 dB
+    assert row["ma_db"] < 1.5           # measured 0.88 dB
+
+
+def test_afc_level1_official(gipsa_dir, tmp_path):
+    f = run_suite("level1", ["afc"], plant_data=str(gipsa_dir), out=tmp_path,
+                  config=RunConfig(save_traces=False), progress=None, tests=["step-55", "step-85", "step-95"])
+    rows = f.set_index("test_id")
+    # measured: DA 44.9 / 39.2 / 38.3 dB, T ratio 1.048 / 1.064 / 1.062, MA 1.9 / 1.6 / 2.8 dB
+    assert rows.loc["step-55", "da_min_db"] > 44.5
+    assert rows.loc["step-85", "da_min_db"] > 38.8
+    assert rows.loc["step-95", "da_min_db"] > 38.0
+    assert (rows["t_ratio"] <= 1.21).all()
+    assert (rows["ma_db"] < 3.5).all()
+    assert (rows["health"] == "ok").all()
+
+
+def test_afc_anf_tracks_the_tone_frequency(gipsa_dir):
+    """Nehorai's ANF on the disturbance estimate finds the level-1 tone within 0.1 Hz."""
+    from benchmark.scenarios import disturbance, load_suite
+    from benchmark.simulate import loop_inputs, simulate
+
+    plant = load_plant("gipsa-active-suspension", str(gipsa_dir))
+    test = load_suite("level1").test("step-65")
+    p, _ = disturbance(test, plant.fs)
+    alg = make_algorithm("afc", log_interval=8)
+    simulate(plant, alg, loop_inputs(plant, p, plant.noise.sample(p.size, 0, test.test_id)))
+    freq = alg.info()["freq_hz"][:, 0]
+    i0, i1 = int(15.0 * 800 / 8), int(20.0 * 800 / 8)
+    assert abs(np.mean(freq[i0:i1]) - 65.0) < 0.1
+    assert math.isfinite(alg.info()["max_abs_a"]) and alg.info()["max_abs_a"] < 0.7
+
+
+def test_afc_uses_the_plants_known_harmonics():
+    """On a plant with a harmonic set the frequencies are those, fixed (the HDD case)."""
+    plant = load_plant("test-stage")
+    ctx = plant.loop_context(100)
+    from dataclasses import replace
+
+    alg = make_algorithm("afc")
+    alg.reset(replace(ctx, harmonics_hz=(30.0, 60.0, 90.0)))
+    assert alg.info()["freq_hz"].shape[1] == 3
+    with pytest.raises(ConfigError, match="at most 400 known tones"):
+        make_algorithm("afc").reset(replace(ctx, harmonics_hz=tuple(np.arange(1, 402) * 1.0)))
+
+
+def test_afc_on_the_wafer_stage_tone_present_from_the_start(tmp_path):
+    """Wafer stage, tone on from t = 0 (never above a noise floor): detected by the notch taking
+    most of the power; measured GA 88.3 dB on tone-53."""
+    f = run_suite("wafer", ["afc"], out=tmp_path, config=RunConfig(save_traces=False), progress=None,
+                  tests=["tone-53"]).set_index("test_id")
+    assert f.loc["tone-53", "health"] == "ok" and f.loc["tone-53", "ga_db"] > 85.0
