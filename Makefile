@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed-stamp
 OUT    ?= results
 RUN_ARGS ?=
 
-.PHONY: install run-level1 run-level2 run-level3 run-all check test unit bench list clean report compare
+.PHONY: install run-level1 run-level2 run-level3 run-all run-wafer check test unit bench list clean report compare
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -30,9 +30,21 @@ run-level3: $(STAMP)
 
 run-all: run-level1 run-level2 run-level3
 
-# Regression thresholds (scenarios/thresholds.toml) on the three levels.
-check: run-all
-	$(PY) -m benchmark check level1 level2 level3 --results $(OUT)
+WAFER_TABLE_I  := --test env-18 --test tone-40 --test tone-53 --test tone-80 --test tone-90
+WAFER_TABLE_II := --test pair-18-40 --test pair-40-53 --test pair-53-80 --test pair-80-90
+
+# Chen & Tomizuka (2015) section 4 on the wafer stage (scenarios/wafer.toml): Table I and the 18 Hz
+# case with the suite's defaults (n = 1), Table II with n = 2, Fig. 11 with the default and an
+# aggressive gain; the runs merge into $(OUT)/wafer (summary.csv, summary.md, published.md).
+run-wafer: $(STAMP)
+	$(PY) -m benchmark run wafer --algorithm baseline --algorithm anbdo-directq $(WAFER_TABLE_I) --out $(OUT) --fresh $(RUN_ARGS)
+	$(PY) -m benchmark run wafer --algorithm anbdo-directq --param n=2 --param alpha=0.98 --param prefilter_order=4 $(WAFER_TABLE_II) --out $(OUT) $(RUN_ARGS)
+	$(PY) -m benchmark run wafer --algorithm anbdo-directq --param paa=oe --param init_hz=150.0 --test init-53 --out $(OUT) $(RUN_ARGS)
+	$(PY) -m benchmark run wafer --algorithm anbdo-directq --param paa=oe --param init_hz=150.0 --param f0_oe=10.0 --test init-53 --out $(OUT) $(RUN_ARGS)
+
+# Regression thresholds (scenarios/thresholds.toml) on the three levels and the wafer suite.
+check: run-all run-wafer
+	$(PY) -m benchmark check level1 level2 level3 wafer --results $(OUT)
 
 unit: $(STAMP)
 	$(PY) -m pytest -q

@@ -29,6 +29,7 @@ missing) prints ``-`` and is listed under the table.
 """
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections.abc import Mapping
@@ -43,7 +44,7 @@ from .errors import ConfigError, UnknownNameError
 from .results import atomic_write_text
 
 __all__ = ["DEFAULT_PATH", "SUITE_TABLES", "load_published", "published_comparison",
-           "write_published"]
+           "write_published", "wafer_comparison", "write_wafer_published", "WAFER_PUBLISHED"]
 
 DEFAULT_PATH = data_dir("scenarios") / "published" / "chen_tomizuka_2013.toml"
 
@@ -522,4 +523,105 @@ def write_published(folder: Path | str, frame: pd.DataFrame, suite: str,
     """
     path = Path(folder) / "published.md"
     atomic_write_text(path, published_comparison(frame, suite, algorithm))
+    return path
+
+
+# ---------------------------------------------------------------------------
+# the wafer suite: Chen & Tomizuka (2015), section 4
+
+WAFER_PUBLISHED = data_dir("scenarios") / "published" / "chen_tomizuka_2015.toml"
+
+
+def _num(row, column):
+    if row is None or column not in row or pd.isna(row[column]):
+        return None
+    return float(row[column])
+
+
+def _cell(measured, published, fmt, pfmt=None):
+    """``measured (published)``; ``pfmt`` formats the published number (default ``fmt``)."""
+    m = "-" if measured is None else ("inf" if math.isinf(measured) else fmt.format(measured))
+    return m if published is None else f"{m} ({(pfmt or fmt).format(published)})"
+
+
+def _rows(frame, algorithm, test_id):
+    sel = frame[(frame["algorithm"] == algorithm) & (frame["test_id"] == test_id)]
+    sel = sel[sel["error"].fillna("").astype(str) == ""]
+    return [(r, json.loads(r["params"]) if isinstance(r.get("params"), str) else {}) for _, r in sel.iterrows()]
+
+
+def _pick(frame, algorithm, test_id, n=None, paa=None):
+    """The row of ``test_id`` run with ``n`` tones (and PAA ``paa``, if given), most recent first."""
+    found = [(r, p) for r, p in _rows(frame, algorithm, test_id)
+             if (n is None or int(p.get("n", 1)) == n) and (paa is None or p.get("paa") == paa)]
+    found.sort(key=lambda rp: str(rp[0].get("computed_at", "")), reverse=True)
+    return found
+
+
+def wafer_comparison(frame: pd.DataFrame, algorithm: str = "anbdo-directq", path: Path | str | None = None) -> str:
+    """Markdown: Tables I-II, the 18 Hz case and Fig. 11 of the 2015 seed beside the measured numbers."""
+    pub = read_toml(Path(path) if path else WAFER_PUBLISHED).data
+    src = pub["source"]["citation"]
+    lines = [f"# wafer: measured (published) — {src}", "",
+             "Every cell is `measured (published)`; published numbers are experiments on the testbed "
+             "(section 4), measured ones this harness's simulation of the wafer-stage plant. Overall: the "
+             "observer-on window [t_on, t_off); steady state: [t_on + "
+             f"{pub['evaluation']['steady_state_after_on_s']:g} s, t_off).", ""]
+    missing = []
+    header = ("| freq. (Hz) | 3σ before (m) | 3σ after, overall (m) | overall reduction (%) | "
+              "3σ after, steady state (m) | steady-state reduction (%) | convergence (samples) |")
+    rule = "|---|---|---|---|---|---|---|"
+    for name, n in (("I", 1), ("II", 2)):
+        table = pub["tables"][name]
+        lines += [f"## Table {name}: {table['title']}", "", header, rule]
+        for prow in table["experiment"]:
+            found = _pick(frame, algorithm, prow["test"], n=n)
+            row = found[0][0] if found else None
+            if row is None:
+                missing.append(f"Table {name}, {prow['freq']} Hz ({prow['test']}, n = {n})")
+            lines.append("| " + " | ".join([
+                prow["freq"],
+                _cell(_num(row, "sigma3_ol"), prow["sigma3_before"], "{:.2e}"),
+                _cell(_num(row, "sigma3_cl"), prow["sigma3_after_overall"], "{:.2e}"),
+                _cell(_num(row, "sigma3_reduction_pct"), prow["red_overall_pct"], "{:.1f}"),
+                _cell(_num(row, "sigma3_ss_cl"), prow["sigma3_after_ss"], "{:.2e}"),
+                _cell(_num(row, "sigma3_ss_reduction_pct"), prow["red_ss_pct"], "{:.2f}", "{:.1f}"),
+                _cell(_num(row, "conv_samples"), None, "{:.0f}"),
+            ]) + " |")
+        lines.append("")
+    env = pub["text"]["environment"]
+    found = _pick(frame, algorithm, env["test"], n=1)
+    row = found[0][0] if found else None
+    if row is None:
+        missing.append(f"the 18 Hz case ({env['test']})")
+    lines += ["## The 18 Hz environmental vibration (Figs. 9-10)", "",
+              "| 3σ before (m) | 3σ after (m) | reduction (%) | convergence (samples) |", "|---|---|---|---|",
+              "| " + " | ".join([_cell(_num(row, "sigma3_ss_ol"), env["sigma3_before"], "{:.3e}"),
+                                 _cell(_num(row, "sigma3_ss_cl"), env["sigma3_after"], "{:.3e}"),
+                                 _cell(_num(row, "sigma3_ss_reduction_pct"), env["red_pct"], "{:.1f}"),
+                                 _cell(_num(row, "conv_samples"), env["convergence_steps"], "{:.0f}")]) + " |", ""]
+    init = pub["text"]["initialisation"]
+    runs = _pick(frame, algorithm, init["test"], paa="oe")
+    runs.sort(key=lambda rp: float(rp[1].get("f0_oe", 0.0)))
+    lines += ["## Initialisation far from the tone (Fig. 11)", "",
+              "| run | initial estimate (Hz) | adaptation gain f0_oe | convergence (samples) | steady-state reduction (%) |",
+              "|---|---|---|---|---|"]
+    if len(runs) < 2:
+        missing.append(f"Fig. 11: two output-error runs of {init['test']} (default and aggressive gain)")
+    for label, (row, params) in zip(("far", "far, aggressive gain"), runs[:1] + runs[-1:] if len(runs) >= 2 else runs):
+        target = init["convergence_steps_aggressive"] if label.endswith("gain") else None
+        lines.append("| " + " | ".join([label, ", ".join(f"{f:g}" for f in params.get("init_hz", [])),
+                                         f"{float(params.get('f0_oe', float('nan'))):g}",
+                                         _cell(_num(row, "conv_samples"), target, "{:.0f}"),
+                                         _cell(_num(row, "sigma3_ss_reduction_pct"), None, "{:.2f}")]) + " |")
+    lines.append("")
+    if missing:
+        lines += ["Not measured (run `make run-wafer`):", ""] + [f"- {m}" for m in missing] + [""]
+    return "\n".join(lines)
+
+
+def write_wafer_published(folder: Path | str, frame: pd.DataFrame, algorithm: str = "anbdo-directq") -> Path:
+    """Write :func:`wafer_comparison` to ``<folder>/published.md`` atomically."""
+    path = Path(folder) / "published.md"
+    atomic_write_text(path, wafer_comparison(frame, algorithm))
     return path

@@ -36,7 +36,7 @@ from .errors import BenchmarkError, ConfigError
 from .plant import Plant, derive_rng
 from .registry import (DEFAULT_PLANT, algorithm_class, algorithm_names, default_algorithm_names, load_plant,
                        make_algorithm, plant_file)
-from .published import write_published
+from .published import write_published, write_wafer_published
 from .results import from_plain, slug, write_json, write_summary
 from .scenarios import Suite, TestSpec, disturbance, load_suite
 from .scoring import score_test
@@ -229,7 +229,8 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
                 info = {}
         row["params"] = json.dumps(algorithm.params, sort_keys=True)   # as used (build may resolve some)
         row.update(score_test(test, plant.fs, data.y_ol, result.y, data.y_noise, suite.specification,
-                              suite.metrics))
+                              suite.metrics, estimates_hz=info.get("freq_hz"),
+                              log_interval=int(info.get("log_interval", 1))))
         row["us_per_sample"] = result.us_per_sample
         row.update(_health(result, plant, config))
     except BenchmarkError as exc:
@@ -521,6 +522,8 @@ def _sweep(suite, plant, plant_key, folder, selected, choices, labels, instances
                           f"{suite.name}: {suite.description}")
     if suite.name in PUBLISHED_SUITES:
         write_published(folder, frame, suite.name)
+    elif suite.name == "wafer":
+        write_wafer_published(folder, frame)
     return frame
 
 

@@ -73,6 +73,11 @@ def _attenuation(test: TestSpec, fs: float, y_ol, y_cl, y_noise, spec: dict, ms:
     row["sigma3_ol"] = m.three_sigma(y_ol[on])
     row["sigma3_cl"] = m.three_sigma(y_cl[on])
     row["sigma3_reduction_pct"] = m.three_sigma_reduction_pct(y_ol[on], y_cl[on])
+    if ms.steady_state_after_on_s is not None:
+        ss = (t_on + ms.steady_state_after_on_s, t_off)
+        row["sigma3_ss_ol"] = m.window_three_sigma(y_ol, fs, *ss)
+        row["sigma3_ss_cl"] = m.window_three_sigma(y_cl, fs, *ss)
+        row["sigma3_ss_reduction_pct"] = m.window_three_sigma_reduction_pct(y_ol, y_cl, fs, *ss)
     if spec:
         row["bsi_ga_pct"] = m.ga_satisfaction_pct(row["ga_db"], spec["ga_db"])
         if tones:
@@ -100,7 +105,8 @@ def _harmonic(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings) -> dict
 
 def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
                y_noise: np.ndarray, specification: dict | None = None,
-               metrics: MetricSettings | None = None) -> dict:
+               metrics: MetricSettings | None = None, estimates_hz: np.ndarray | None = None,
+               log_interval: int = 1) -> dict:
     """All metrics of one test as a flat dict of named columns.
 
     Parameters
@@ -151,6 +157,11 @@ def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
             row[f"max_abs_{direction}"] = m.max_abs(y_cl, fs, start, end)
     if test.harmonic_components:
         row.update(_harmonic(test, fs, y_ol, y_cl, ms))
+    if ms.convergence_tol_hz is not None and estimates_hz is not None and np.size(estimates_hz) \
+            and test.da_tones_hz:
+        row["conv_samples"] = m.convergence_time_samples(
+            estimates_hz, test.da_tones_hz, ms.convergence_tol_hz, start=int(round(t_on * fs)),
+            end=int(round(t_off * fs)), interval=int(log_interval), require="estimates")
     if spec:
         _cannot_score(row)
     return row
