@@ -240,6 +240,11 @@ def _cmd_describe(args) -> int:
     gm = "inf (the phase never reaches -180 deg)" if math.isinf(m.gain_margin_db) else \
         f"{m.gain_margin_db:.1f} dB at {m.gain_margin_hz:.4g} Hz"
     print(f"  gain margin            {gm}")
+    if math.isfinite(m.gain_margin_hz) and m.gain_margin_hz < m.crossover_hz:
+        # conditionally stable (a PID around a double integrator): the smallest margin is a gain
+        # *decrease* below the crossover; the margin above it is the one for a gain increase
+        up = loop_margins(plant.secondary, plant.controller, f_min_hz=m.crossover_hz * 1.001)
+        print(f"  gain margin above fc   {up.gain_margin_db:.1f} dB at {up.gain_margin_hz:.4g} Hz")
     print(f"  sensitivity peak       {m.sensitivity_peak_db:.2f} dB at {m.sensitivity_peak_hz:.4g} Hz")
     print(f"  complementary peak     {m.complementary_peak_db:.2f} dB")
     return 0

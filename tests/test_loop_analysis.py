@@ -42,3 +42,13 @@ def test_describe_command():
     pm = float(r.stdout.split("phase margin")[1].split()[0])
     fc = float(r.stdout.split("crossover")[1].split()[0])
     assert 40.0 < pm < 43.0 and fc == pytest.approx(30.0, rel=0.01)
+
+
+def test_describe_conditionally_stable_loop_shows_the_margin_above_crossover():
+    """A PID around a double integrator: the smallest gain margin is a decrease below fc."""
+    r = subprocess.run([sys.executable, "-m", "benchmark", "describe", "wafer-stage"], capture_output=True,
+                       text=True, cwd=Path(__file__).resolve().parents[1], timeout=120)
+    assert r.returncode == 0, r.stderr
+    below = float(r.stdout.split("gain margin ")[1].split()[0])
+    above = float(r.stdout.split("gain margin above fc")[1].split()[0])
+    assert below < 0 < above and 8.0 < above < 14.0
