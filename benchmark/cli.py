@@ -166,7 +166,11 @@ def _cmd_run(args) -> int:
         unhealthy = int(frame["health"].isin(["saturated", "diverged"]).sum())
         if unhealthy:
             print(f"{unhealthy} run(s) not healthy (saturated or diverged); see the health column")
-    failed = int((frame["error"] != "").sum())
+    not_applicable = frame["health"] == "n/a" if "health" in frame else frame["error"] == "\0"
+    if not_applicable.any():
+        print(f"{int(not_applicable.sum())} row(s) not applicable (an algorithm that cannot work on this plant; "
+              "see the error column)")
+    failed = int(((frame["error"] != "") & ~not_applicable).sum())
     if failed:
         print(f"{failed} of {len(frame)} run(s) failed; see the error column (exit status {EXIT_FAILED_ROWS})")
         return EXIT_FAILED_ROWS

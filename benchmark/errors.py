@@ -16,6 +16,7 @@ __all__ = [
     "ModelError",
     "DivergenceError",
     "UsageError",
+    "NotApplicableError",
 ]
 
 
@@ -76,3 +77,9 @@ class UsageError(BenchmarkError):
     def __init__(self, option: str, value: str, expected: str):
         self.option, self.value, self.expected = option, value, expected
         super().__init__(f"{option} {value}: expected {expected}")
+
+
+class NotApplicableError(ConfigError):
+    """An algorithm, run with its defaults, cannot work on this plant (it needs a harmonic set the
+    plant does not declare, more tones than it handles ...). Its rows say why, with
+    ``health = "n/a"``; they are not failures (``run`` does not exit 3 for them)."""

@@ -234,7 +234,7 @@ def markdown_summary(frame: pd.DataFrame, title: str) -> str:
                               for _, r in unhealthy.iterrows()]), ""]
     failed = frame[frame["error"] != ""]
     if len(failed):
-        parts += ["## Failed runs", "",
+        parts += ["## Failed or not applicable runs", "",
                   _table(["algorithm", "test", "error"],
                          [[r["algorithm_label"], r["test_id"], r["error"]] for _, r in failed.iterrows()]), ""]
     return "\n".join(parts)

@@ -32,7 +32,7 @@ import numpy as np
 
 from . import __version__
 from .algorithms.base import parameter_label
-from .errors import BenchmarkError, ConfigError
+from .errors import BenchmarkError, ConfigError, NotApplicableError
 from .plant import Plant, derive_rng
 from .registry import (DEFAULT_PLANT, algorithm_class, algorithm_names, default_algorithm_names, load_plant,
                        make_algorithm, plant_file)
@@ -233,6 +233,9 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
                               log_interval=int(info.get("log_interval", 1))))
         row["us_per_sample"] = result.us_per_sample
         row.update(_health(result, plant, config))
+    except NotApplicableError as exc:
+        row["error"] = f"not applicable: {exc}"
+        row["health"] = "n/a"
     except BenchmarkError as exc:
         result = getattr(exc, "result", result)
         row["error"] = str(exc)

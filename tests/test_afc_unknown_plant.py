@@ -181,13 +181,14 @@ def test_compiled_equals_interpreted(plant):
     np.testing.assert_allclose(a.a, b.a, rtol=1e-9, atol=1e-22)
 
 
-def test_idle_without_a_harmonic_set():
+def test_not_applicable_without_a_harmonic_set():
+    from benchmark.errors import NotApplicableError
+
     stage = load_plant("test-stage")
     n = 2500
     inp = loop_inputs(stage, 1e-3 * np.sin(2 * np.pi * 40 * np.arange(n) / stage.fs), np.zeros(n))
-    alg = AFCUnknownPlant(excitation_rms=1e-3)
-    r = simulate(stage, alg, inp)
-    assert np.all(r.a == 0.0) and alg.info()["active"] == 0.0
+    with pytest.raises(NotApplicableError, match="a harmonic set to compensate; plant test-stage declares none"):
+        simulate(stage, AFCUnknownPlant(excitation_rms=1e-3), inp)
     with pytest.raises(ConfigError, match="n_harmonics"):
         simulate(stage, AFCUnknownPlant(fundamental_hz=40.0), inp)
 

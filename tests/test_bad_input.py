@@ -397,3 +397,13 @@ def test_observer_settings_refused_before_the_sweep(tmp_path, param, start):
     r = cli("run", "level1", "--algorithm", "anbdo-multiq", "--param", param, "--out", str(tmp_path))
     one_line(r, start)
     assert not (tmp_path / "level1" / "runs").exists()      # no error rows: one refusal
+
+
+def test_not_applicable_rows_are_not_failures(tmp_path):
+    """An algorithm that cannot work on the plant gives rows saying why, and run still exits 0."""
+    r = cli("run", "level1", "--algorithm", "afc-unknown-plant", "--test", "step-50", "--no-traces",
+            "--out", str(tmp_path))
+    assert r.returncode == 0, (r.returncode, r.stderr)
+    assert "1 row(s) not applicable" in r.stdout
+    row = pd.read_csv(tmp_path / "level1" / "summary.csv").iloc[0]
+    assert row["health"] == "n/a" and row["error"].startswith("not applicable: algorithm afc-unknown-plant")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from benchmark.algorithms.base import Algorithm, KernelAlgorithm, LoopContext
-from benchmark.errors import BenchmarkError, UnknownNameError
+from benchmark.errors import NotApplicableError, UnknownNameError
 from benchmark.plant import closed_loop_poles
 from benchmark.registry import algorithm_class, algorithm_names, load_plant, plant_names, suite_names
 from benchmark.runner import AlgorithmChoice, run_suite
@@ -122,6 +122,8 @@ def test_every_parameter_is_documented(name):
 
 EXPECTED_REFUSALS = {
     ("yk-fir", "hdd-vcm"), ("yk-fir", "hdd-vcm-lt"), ("yk-fir", "hdd-vcm-ht"),  # 58 harmonics: Q too long
+    ("afc-unknown-plant", "gipsa-active-suspension"), ("afc-unknown-plant", "test-stage"),
+    ("afc-unknown-plant", "wafer-stage"),                                         # no harmonic set
 }
 """(algorithm, plant) pairs where the algorithm declares it cannot work: its rows are errors saying why."""
 
@@ -132,7 +134,7 @@ def refusal(name: str, plant_name: str) -> str:
     plant = load_plant(plant_name)
     try:
         algorithm_class(name)().reset(plant.loop_context(int(plant.fs), 0))
-    except BenchmarkError as exc:
+    except NotApplicableError as exc:
         return str(exc)
     return ""
 
@@ -176,7 +178,8 @@ def test_algorithm_scored_on_every_kind(name, plant, tmp_path):
                       progress=None)
     if (name, plant.name) in EXPECTED_REFUSALS:   # never a silent gap: every row says why
         assert refusal(name, plant.name) and (frame["error"] != "").all() and len(frame) == 3
-        assert (frame["health"] == "error").all(), frame["health"].tolist()
+        assert (frame["health"] == "n/a").all(), frame["health"].tolist()
+        assert frame["error"].str.startswith("not applicable: ").all()
         return
     assert (frame["error"] == "").all(), frame["error"].tolist()
     assert np.isfinite(frame[["ga_db", "da_min_db", "ma_db", "e2_residual"]].to_numpy(float)).all()

@@ -37,8 +37,8 @@ What differs from the equations as printed, and why (each selectable):
 
 Compensated frequencies: the plant's harmonic set (``LoopContext.harmonics_hz``), its first
 ``n_harmonics`` when that is > 0, or ``n_harmonics`` multiples of ``fundamental_hz`` when
-that is > 0. A plant without a harmonic set (and no ``fundamental_hz``) leaves the
-algorithm idle (``a = 0``, ``info()["active"] = 0``).
+that is > 0. On a plant without a harmonic set (and no ``fundamental_hz``) the algorithm is
+not applicable: its rows say so (``NotApplicableError``, ``health = "n/a"``).
 
 Excitation (``excitation``): ``"multisine"`` (default), a sum of sines at the midpoints
 below and between the plant's declared harmonics (all of them, also when fewer are
@@ -70,7 +70,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, NotApplicableError
 from ..plant import derive_rng
 from ..registry import register_algorithm
 from . import _afc_kernels as K
@@ -307,6 +307,10 @@ class AFCUnknownPlant(KernelAlgorithm):
             freqs = (modelled_frequencies(comp, fs, float(p["fundamental_hz"]))
                      if p["model_harmonics"] == "all" else comp)
         nh = freqs.size
+        if nh == 0 and not replay:
+            raise NotApplicableError(f"algorithm {self.name}", "harmonics",
+                                     f"a harmonic set to compensate; plant {context.plant or '?'} declares none "
+                                     "(give fundamental_hz and n_harmonics to run it anyway)")
         mode = K.MODE_OFF if nh == 0 else (K.MODE_REPLAY if replay else K.MODE_ADAPT)
         n_log = context.n_log if mode != K.MODE_OFF else 0
         cfg = np.zeros(K.N_CFG)

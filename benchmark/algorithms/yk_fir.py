@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, NotApplicableError
 from ..lti import DiscreteTF, sos_from_tf, sos_is_stable
 from ..registry import register_algorithm
 from . import _yk_kernels as K
@@ -160,7 +160,7 @@ class YKFir(KernelAlgorithm):
         self.poly = poly
         nq = self.q_length()
         if len(context.harmonics_hz) and 2 * len(context.harmonics_hz) > MAX_Q_LEN:
-            raise ConfigError(where, "harmonics", f"at most {MAX_Q_LEN // 2} tones: plant {context.plant or '?'} "
+            raise NotApplicableError(where, "harmonics", f"at most {MAX_Q_LEN // 2} tones: plant {context.plant or '?'} "
                                                   f"declares {len(context.harmonics_hz)} harmonics (a FIR Q of "
                                                   f"{2 * len(context.harmonics_hz)}+ coefficients)")
         if nq > MAX_Q_LEN:
