@@ -166,7 +166,7 @@ def _cmd_run(args) -> int:
         unhealthy = int(frame["health"].isin(["saturated", "diverged"]).sum())
         if unhealthy:
             print(f"{unhealthy} run(s) not healthy (saturated or diverged); see the health column")
-    not_applicable = frame["health"] == "n/a" if "health" in frame else frame["error"] == "\0"
+    not_applicable = frame["health"] == "not-applicable" if "health" in frame else frame["error"] == "\0"
     if not_applicable.any():
         print(f"{int(not_applicable.sum())} row(s) not applicable (an algorithm that cannot work on this plant; "
               "see the error column)")

@@ -82,4 +82,4 @@ class UsageError(BenchmarkError):
 class NotApplicableError(ConfigError):
     """An algorithm, run with its defaults, cannot work on this plant (it needs a harmonic set the
     plant does not declare, more tones than it handles ...). Its rows say why, with
-    ``health = "n/a"``; they are not failures (``run`` does not exit 3 for them)."""
+    ``health = "not-applicable"``; they are not failures (``run`` does not exit 3 for them)."""

@@ -235,7 +235,7 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
         row.update(_health(result, plant, config))
     except NotApplicableError as exc:
         row["error"] = f"not applicable: {exc}"
-        row["health"] = "n/a"
+        row["health"] = "not-applicable"
     except BenchmarkError as exc:
         result = getattr(exc, "result", result)
         row["error"] = str(exc)

@@ -406,4 +406,4 @@ def test_not_applicable_rows_are_not_failures(tmp_path):
     assert r.returncode == 0, (r.returncode, r.stderr)
     assert "1 row(s) not applicable" in r.stdout
     row = pd.read_csv(tmp_path / "level1" / "summary.csv").iloc[0]
-    assert row["health"] == "n/a" and row["error"].startswith("not applicable: algorithm afc-unknown-plant")
+    assert row["health"] == "not-applicable" and row["error"].startswith("not applicable: algorithm afc-unknown-plant")

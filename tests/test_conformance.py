@@ -178,7 +178,7 @@ def test_algorithm_scored_on_every_kind(name, plant, tmp_path):
                       progress=None)
     if (name, plant.name) in EXPECTED_REFUSALS:   # never a silent gap: every row says why
         assert refusal(name, plant.name) and (frame["error"] != "").all() and len(frame) == 3
-        assert (frame["health"] == "n/a").all(), frame["health"].tolist()
+        assert (frame["health"] == "not-applicable").all(), frame["health"].tolist()
         assert frame["error"].str.startswith("not applicable: ").all()
         return
     assert (frame["error"] == "").all(), frame["error"].tolist()

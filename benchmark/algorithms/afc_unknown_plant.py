@@ -38,7 +38,7 @@ What differs from the equations as printed, and why (each selectable):
 Compensated frequencies: the plant's harmonic set (``LoopContext.harmonics_hz``), its first
 ``n_harmonics`` when that is > 0, or ``n_harmonics`` multiples of ``fundamental_hz`` when
 that is > 0. On a plant without a harmonic set (and no ``fundamental_hz``) the algorithm is
-not applicable: its rows say so (``NotApplicableError``, ``health = "n/a"``).
+not applicable: its rows say so (``NotApplicableError``, ``health = "not-applicable"``).
 
 Excitation (``excitation``): ``"multisine"`` (default), a sum of sines at the midpoints
 below and between the plant's declared harmonics (all of them, also when fewer are
