@@ -18,6 +18,9 @@ from helpers import short_suite
 REPO = Path(__file__).resolve().parents[1]
 KERNEL_ALGORITHMS = [n for n in algorithm_names() if issubclass(algorithm_class(n), KernelAlgorithm)]
 
+ON_GIPSA = {"afc-unknown-plant": {"fundamental_hz": 80.0, "n_harmonics": 1}}   # fs / f0 = 10 samples
+"""Settings that make an algorithm applicable to the active suspension (it declares no harmonic set)."""
+
 WORKER = r"""
 import json, sys
 import numpy as np
@@ -30,8 +33,10 @@ plant = load_plant(own_model=True)
 test = short_suite(int(sys.argv[2])).tests[0]
 p, _ = disturbance(test, plant.fs)
 y_ext = external_output(plant, p, plant.noise.sample(p.size, 0, test.test_id))[:2400]
-r = simulate(plant, algorithm_class(sys.argv[1])(n=int(sys.argv[2])) if "n" in algorithm_class(sys.argv[1]).defaults
-             else algorithm_class(sys.argv[1])(), y_ext, compiled=False)
+extra = json.loads(sys.argv[5])
+cls = algorithm_class(sys.argv[1])
+r = simulate(plant, cls(n=int(sys.argv[2]), **extra) if "n" in cls.defaults else cls(**extra), y_ext,
+             compiled=False)
 np.save(sys.argv[4], np.stack([r.y, r.u]))
 """
 
@@ -50,7 +55,9 @@ def test_compiled_equals_jit_disabled(name, tmp_path):
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     env.pop("ARB_GIPSA_DIR", None)
     out = tmp_path / "interp.npy"
-    r = subprocess.run([sys.executable, "-c", WORKER, name, str(n_tones), str(REPO / "tests"), str(out)],
+    extra = ON_GIPSA.get(name, {})
+    r = subprocess.run([sys.executable, "-c", WORKER, name, str(n_tones), str(REPO / "tests"), str(out),
+                        json.dumps(extra)],
                        env=env, cwd=REPO, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     interp = np.load(out)
@@ -62,7 +69,7 @@ def test_compiled_equals_jit_disabled(name, tmp_path):
     p, _ = disturbance(test, plant.fs)
     y_ext = external_output(plant, p, plant.noise.sample(p.size, 0, test.test_id))[:2400]
     cls = algorithm_class(name)
-    algo = cls(n=n_tones) if "n" in cls.defaults else cls()
+    algo = cls(n=n_tones, **extra) if "n" in cls.defaults else cls(**extra)
     comp = simulate(plant, algo, y_ext, compiled=True)
     # relative to the record's scale: LLVM may contract a*b+c into one rounding (fma)
     for compiled, interpreted in ((comp.y, interp[0]), (comp.u, interp[1])):
