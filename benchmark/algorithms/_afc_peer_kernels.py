@@ -24,7 +24,7 @@ import math
 import numba
 
 from ..lti import sos_step
-from ._anbdo_tones import roots_x, theta_from_x
+from ._anbdo_tones import roots_x, sort_descending, theta_from_x
 
 # float parameters P
 P_GAIN, P_RHO0, P_RHO_INF, P_RHO_RATE, P_LAMBDA, P_C_POW, P_F0, P_F_MAX, P_X_LO, P_X_HI, P_FS, \
@@ -159,13 +159,7 @@ def anf_step(P, PI, S, theta, F, x, apoly, work, wh, eh, ph, psi, phi, fphi, the
                 moved = True
         # tones in a fixed order (descending x = ascending frequency), at least P_SEP rad/sample
         # apart: two cancellers at one frequency are unobservable one by one (their amplitudes drift)
-        for i in range(1, n):
-            v = x[i]
-            j = i - 1
-            while j >= 0 and x[j] < v:
-                x[j + 1] = x[j]
-                j -= 1
-            x[j + 1] = v
+        sort_descending(x, n)
         for i in range(1, n):
             w_prev = math.acos(min(2.0, max(-2.0, x[i - 1])) / 2.0)
             w_i = math.acos(min(2.0, max(-2.0, x[i])) / 2.0)

@@ -289,6 +289,18 @@ def hessenberg_eigenvalues(a, n, row_re, row_im):
 
 
 @numba.njit(cache=True, _nrt=False)
+def sort_descending(x, n):
+    """Insertion sort of ``x[:n]`` in place, descending ``x = 2 cos(omega)`` = ascending frequency."""
+    for i in range(1, n):
+        v = x[i]
+        j = i - 1
+        while j >= 0 and x[j] < v:
+            x[j + 1] = x[j]
+            j -= 1
+        x[j + 1] = v
+
+
+@numba.njit(cache=True, _nrt=False)
 def project(theta, n, x, x_lo, x_hi, apoly, work):
     """Roots of ``theta`` clipped to ``[x_lo, x_hi]``, sorted by frequency (descending x).
 
@@ -305,14 +317,7 @@ def project(theta, n, x, x_lo, x_hi, apoly, work):
         elif v > x_hi:
             x[i] = x_hi
             moved = 1
-    # insertion sort, descending x = ascending frequency
-    for i in range(1, n):
-        v = x[i]
-        j = i - 1
-        while j >= 0 and x[j] < v:
-            x[j + 1] = x[j]
-            j -= 1
-        x[j + 1] = v
+    sort_descending(x, n)
     if moved:
         theta_from_x(x, n, theta, apoly)
     return moved
