@@ -25,6 +25,7 @@ import numba
 
 from ..lti import sos_step
 from ._anbdo_tones import roots_x, sort_descending, theta_from_x
+from ._rls import covariance_update
 
 # float parameters P
 P_GAIN, P_RHO0, P_RHO_INF, P_RHO_RATE, P_LAMBDA, P_C_POW, P_F0, P_F_MAX, P_X_LO, P_X_HI, P_FS, \
@@ -136,17 +137,7 @@ def anf_step(P, PI, S, theta, F, x, apoly, work, wh, eh, ph, psi, phi, fphi, the
         en = e * scale
         for i in range(n):
             theta[i] -= fphi[i] * en / den
-        for i in range(n):
-            for j in range(n):
-                F[i, j] = (F[i, j] - fphi[i] * fphi[j] / den) / lam
-        tr = 0.0
-        for i in range(n):
-            tr += F[i, i]
-        if tr > P[P_F_MAX]:
-            c = P[P_F_MAX] / tr
-            for i in range(n):
-                for j in range(n):
-                    F[i, j] *= c
+        covariance_update(F, fphi, den, lam, n, P[P_F_MAX])
         # projection: real roots x_i = 2 cos w_i inside the search band
         ok = roots_x(theta, n, x, work)
         moved = ok == 0

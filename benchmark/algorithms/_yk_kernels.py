@@ -23,6 +23,7 @@ import math
 import numba
 
 from ..lti import sos_step
+from ._rls import covariance_update
 
 P_LAMBDA, P_C_POW, P_F_MAX, P_THETA_MAX, P_C_FAST, P_FALLBACK, P_F0, NP = range(8)
 PI_NQ, PI_NA, PI_NB, PI_NLOG, PI_LOG_INTERVAL, PI_START, PI_HOLDOFF, PI_FALLBACK_MAX, NPI = range(9)
@@ -88,17 +89,7 @@ def yk_step(st, k, y, u_prev):
                 theta[i] = P[P_THETA_MAX]
             elif theta[i] < -P[P_THETA_MAX]:
                 theta[i] = -P[P_THETA_MAX]
-        for i in range(nq):
-            for j in range(nq):
-                F[i, j] = (F[i, j] - fphi[i] * fphi[j] / den) / lam
-        tr = 0.0
-        for i in range(nq):
-            tr += F[i, i]
-        if tr > P[P_F_MAX]:
-            c = P[P_F_MAX] / tr
-            for i in range(nq):
-                for j in range(nq):
-                    F[i, j] *= c
+        covariance_update(F, fphi, den, lam, nq, P[P_F_MAX])
     qw = 0.0
     for i in range(nq):
         qw += theta[i] * wh[i]
