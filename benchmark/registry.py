@@ -53,6 +53,13 @@ def register_algorithm(cls: type) -> type:
     return cls
 
 
+def _import_modules(package, skip: str) -> None:
+    """Import every public module of ``package`` but ``skip`` (their decorators register them)."""
+    for mod in pkgutil.iter_modules(package.__path__):
+        if not mod.name.startswith("_") and mod.name != skip:
+            importlib.import_module(f"{package.__name__}.{mod.name}")
+
+
 def _discover() -> None:
     global _DISCOVERED
     if _DISCOVERED:
@@ -60,9 +67,7 @@ def _discover() -> None:
     _DISCOVERED = True
     from . import algorithms
 
-    for mod in pkgutil.iter_modules(algorithms.__path__):
-        if not mod.name.startswith("_") and mod.name != "base":
-            importlib.import_module(f"{algorithms.__name__}.{mod.name}")
+    _import_modules(algorithms, skip="base")
     for ep in metadata.entry_points(group="arb_bench.algorithms"):
         register_algorithm(ep.load())
 
@@ -134,9 +139,7 @@ def _discover_plants() -> None:
     _PLANTS_DISCOVERED = True
     from . import plants
 
-    for mod in pkgutil.iter_modules(plants.__path__):
-        if not mod.name.startswith("_") and mod.name != "common":
-            importlib.import_module(f"{plants.__name__}.{mod.name}")
+    _import_modules(plants, skip="common")
     for ep in metadata.entry_points(group="arb_bench.plants"):
         ep.load()
 
