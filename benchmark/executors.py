@@ -15,11 +15,12 @@ only process writing the results folder and its HDF5 store, so a lost worker nev
 half a file behind.
 
 Tasks are sent in *chunks* of tasks of the same ``group`` (the runner groups by algorithm
-label): a worker process keeps the kernels it compiled (numba compiles the closed loop once
-per algorithm and process), so sending an algorithm's tasks to as few workers as the
-parallelism allows keeps the compilations per worker, not per run, and few. The
-``context`` (suite, plant, configuration: what every task shares) is sent once per chunk as
-bytes pickled once, and unpickled once per worker process (cached by its token).
+label), by a :class:`TaskQueue` that measures each group's cost from the chunks that come
+back and sends the costliest work first, in chunks of about :data:`CHUNK_SECONDS`, single
+tasks at the end: the workers finish together. Chunks go out as workers free up (two per
+worker in flight). The ``context`` (suite, plant, configuration: what every task shares) is
+pickled once per sweep and read once per worker process (the pool: a temporary file, cached by
+its token; Dask: scattered to every worker).
 
 A task that raised in a worker, or whose worker died, comes back as a :class:`Done` with
 ``error`` set: the runner turns it into an error row. The local pool retries the tasks of a
@@ -46,16 +47,16 @@ from typing import Any, Protocol
 from .errors import UsageError
 
 __all__ = ["Executor", "Done", "InProcessExecutor", "PoolExecutor", "DaskExecutor", "make_executor",
-           "chunk_tasks", "default_workers", "MAX_CHUNK"]
+           "TaskQueue", "default_workers", "MAX_CHUNK"]
 
 MAX_CHUNK = 16
 """Most tasks in one chunk (a chunk's results come back together; a lost worker loses one chunk)."""
-CHUNKS_PER_WORKER = 16
-"""Least number of chunks per worker of a run (the last chunks finish together). Small chunks
-balance algorithms of unequal cost (yk-fir's runs cost about 5x the observer's): on the 40-run
-bench workload, 4 chunks per worker left one worker running the last yk-fir chunk alone (pool
-x1.26 over one process), 8-20 gave x1.8. A chunk costs little: the context is sent once per
-worker process, and the pool's workers start with every kernel compiled."""
+CHUNK_SECONDS = 0.1
+"""Target duration of a chunk of the local pool: long enough for the cost of sending one (about
+a millisecond) not to count, short enough for the last chunks to finish together."""
+TAIL_CHUNKS_PER_WORKER = 4
+"""A chunk holds at most the remaining tasks over ``TAIL_CHUNKS_PER_WORKER * workers``: the
+chunks shrink to one task as the sweep ends."""
 
 
 @dataclass
@@ -95,30 +96,82 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def chunk_tasks(tasks: Sequence[Any], group: Callable[[Any], str], workers: int,
-                max_chunk: int = MAX_CHUNK) -> list[list[Any]]:
-    """Split ``tasks`` into chunks of one group each, interleaved by group.
+class TaskQueue:
+    """The tasks of a sweep, handed out in chunks of one group, the costliest work first.
 
-    Each group's tasks (in their order) are cut into at least ``ceil(CHUNKS_PER_WORKER *
-    workers / groups)`` chunks (enough chunks for the workers to share the load evenly, even
-    with one group) and into chunks of at most ``max_chunk`` tasks.
+    The tasks of one group (the runner's groups are algorithms) are taken to cost alike; the
+    queue learns that cost from the chunks that come back (:meth:`done`) and schedules the
+    longest tasks first, so that the expensive runs never end up alone at the end of a sweep
+    (on the 40-run bench workload one yk-fir run costs six observer runs).
+
+    * Every group's first task goes out alone, in the order the groups come in: each group's
+      cost is measured early.
+    * Then the group of the highest cost per task is served next (longest processing time
+      first); a group still unmeasured counts as costly as the costliest measured one.
+    * A chunk is about ``chunk_s`` seconds of its group's tasks, at most ``max_chunk`` tasks
+      and at most the remaining tasks over ``TAIL_CHUNKS_PER_WORKER * workers`` (at least one):
+      the last chunks are single tasks.
+
+    Parameters
+    ----------
+    tasks : sequence
+        The tasks, each handed out exactly once (unless :meth:`put_back`).
+    group : callable
+        ``group(task)``: the name of the task's group.
+    workers : int
+        Number of workers served.
+    max_chunk : int
+        Most tasks per chunk.
+    chunk_s : float
+        Target seconds of work per chunk.
     """
-    groups: dict[str, list] = {}
-    for task in tasks:
-        groups.setdefault(group(task), []).append(task)
-    if not groups:
-        return []
-    per_group = max(1, math.ceil(CHUNKS_PER_WORKER * workers / len(groups)))
-    cut: list[list[list]] = []
-    for items in groups.values():
-        n = max(per_group, math.ceil(len(items) / max_chunk))
-        n = min(n, len(items))
-        size = math.ceil(len(items) / n)
-        cut.append([items[i:i + size] for i in range(0, len(items), size)])
-    out = []
-    for i in range(max(len(c) for c in cut)):   # interleave: alternate groups across the queue
-        out += [c[i] for c in cut if i < len(c)]
-    return out
+
+    def __init__(self, tasks: Sequence[Any], group: Callable[[Any], str], workers: int,
+                 max_chunk: int = MAX_CHUNK, chunk_s: float = CHUNK_SECONDS):
+        self._groups: dict[str, list] = {}
+        for task in tasks:
+            self._groups.setdefault(group(task), []).append(task)
+        self._group, self.workers, self.max_chunk, self.chunk_s = group, max(1, workers), max(1, max_chunk), chunk_s
+        self._cost: dict[str, float] = {}       # measured seconds per task
+        self._probed: set[str] = set()          # groups whose first task went out
+
+    def __len__(self) -> int:
+        return sum(len(items) for items in self._groups.values())
+
+    def cost(self, name: str) -> float | None:
+        """Measured seconds per task of group ``name`` (None until one of its chunks came back)."""
+        return self._cost.get(name)
+
+    def next_chunk(self) -> list:
+        """The next chunk to send (empty when every task went out)."""
+        waiting = [g for g, items in self._groups.items() if items]
+        if not waiting:
+            return []
+        fresh = [g for g in waiting if g not in self._probed]
+        if fresh:
+            self._probed.add(fresh[0])
+            return [self._groups[fresh[0]].pop(0)]
+        known = max(self._cost.values(), default=1.0)
+        name = max(waiting, key=lambda g: self._cost.get(g, known))   # first of the costliest
+        cost = self._cost.get(name)
+        size = 1 if cost is None else max(1, math.floor(self.chunk_s / cost)) if cost > 0 else self.max_chunk
+        size = min(size, self.max_chunk, max(1, len(self) // (TAIL_CHUNKS_PER_WORKER * self.workers)))
+        items = self._groups[name]
+        chunk, self._groups[name] = items[:size], items[size:]
+        return chunk
+
+    def done(self, chunk: Sequence[Any], elapsed_s: float) -> None:
+        """A chunk came back after ``elapsed_s`` seconds of work: the cost of its group."""
+        if chunk and elapsed_s >= 0 and math.isfinite(elapsed_s):
+            name = self._group(chunk[0])
+            per_task = elapsed_s / len(chunk)
+            old = self._cost.get(name)
+            self._cost[name] = per_task if old is None else 0.5 * (old + per_task)
+
+    def put_back(self, chunk: Sequence[Any]) -> None:
+        """Tasks that must go out again (their worker was lost), ahead of their group's others."""
+        for task in reversed(list(chunk)):
+            self._groups.setdefault(self._group(task), []).insert(0, task)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -168,20 +221,29 @@ def _run_chunk(fn, context, tasks) -> list[tuple[Any, str]]:
 _CONTEXTS: OrderedDict[str, Any] = OrderedDict()
 
 
-def _run_chunk_blob(fn, token: str, blob: bytes, tasks) -> tuple[str, list[tuple[Any, str]]]:
-    """In a pool worker: the context unpickled once per process (cached by token), then the chunk."""
+def _timed_chunk(fn, context, tasks) -> tuple[str, float, list[tuple[Any, str]]]:
+    """The worker, the seconds of work and the results of one chunk."""
+    t0 = time.perf_counter()
+    results = _run_chunk(fn, context, tasks)
+    return _worker_id(), time.perf_counter() - t0, results
+
+
+def _run_chunk_file(fn, token: str, path: str, tasks) -> tuple[str, float, list[tuple[Any, str]]]:
+    """In a pool worker: the context read from its file once per process (cached by token), then
+    the chunk."""
     context = _CONTEXTS.get(token)
     if context is None:
-        context = pickle.loads(blob)
+        with open(path, "rb") as fh:
+            context = pickle.load(fh)
         _CONTEXTS[token] = context
         while len(_CONTEXTS) > 2:
             _CONTEXTS.popitem(last=False)
-    return _worker_id(), _run_chunk(fn, context, tasks)
+    return _timed_chunk(fn, context, tasks)
 
 
-def _run_chunk_dask(fn, context, tasks) -> tuple[str, list[tuple[Any, str]]]:
+def _run_chunk_dask(fn, context, tasks) -> tuple[str, float, list[tuple[Any, str]]]:
     """On a Dask worker: the context is the scattered object (deserialised once per worker)."""
-    return _worker_id(), _run_chunk(fn, context, tasks)
+    return _timed_chunk(fn, context, tasks)
 
 
 class InProcessExecutor:
@@ -265,36 +327,55 @@ class PoolExecutor:
 
     def run(self, fn, context, tasks, group=str, warm=None) -> Iterator[Done]:
         """See :class:`Executor`; ``warm(context, task)``, when given, is run once per group in the
-        pool's fork server before the workers start (kernels compiled once for all workers)."""
+        pool's fork server before the workers start (kernels compiled once for all workers).
+
+        The context is pickled once to a temporary file that each worker process reads once; the
+        chunks (:class:`TaskQueue`: costliest groups first, single tasks at the end) go out as
+        workers free up, two per worker in flight.
+        """
         if len(tasks) <= 1 and self._pool is None:   # not worth starting workers for
             yield from InProcessExecutor().run(fn, context, tasks, group)
             return
         token = uuid.uuid4().hex
-        blob = pickle.dumps(context, protocol=pickle.HIGHEST_PROTOCOL)
-        chunks = chunk_tasks(tasks, group, self.workers, self.max_chunk)
-        retried = False
-        while chunks:
-            pool = self._ensure_pool(warm, context, tasks, group)
-            pending = {pool.submit(_run_chunk_blob, fn, token, blob, chunk): chunk for chunk in chunks}
-            chunks = []
-            while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    chunk = pending.pop(future)
-                    try:
-                        worker, results = future.result()
-                    except BrokenProcessPool as exc:
-                        if not retried:   # a worker died: its chunk (and the queued ones) once more
-                            chunks.append(chunk)
-                            continue
-                        results, worker = [(None, f"worker process lost ({_one_line(exc)})")] * len(chunk), ""
-                    except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be pickled
-                        results, worker = [(None, f"worker failed ({_one_line(exc)})")] * len(chunk), ""
-                    for task, (result, error) in zip(chunk, results):
-                        yield Done(task, result, error, worker)
-            if chunks:
-                retried = True
-                self._shutdown()
+        fd, path = tempfile.mkstemp(prefix="arb-bench-context-", suffix=".pkl")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                pickle.dump(context, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            queue = TaskQueue(tasks, group, self.workers, self.max_chunk)
+            retried = False
+            while len(queue):
+                pool = self._ensure_pool(warm, context, tasks, group)
+                in_flight: dict = {}
+                broken = False
+                while in_flight or (len(queue) and not broken):
+                    while not broken and len(queue) and len(in_flight) < 2 * self.workers:
+                        chunk = queue.next_chunk()
+                        in_flight[pool.submit(_run_chunk_file, fn, token, path, chunk)] = chunk
+                    finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                    for future in finished:
+                        chunk = in_flight.pop(future)
+                        try:
+                            worker, elapsed, results = future.result()
+                            queue.done(chunk, elapsed)
+                        except BrokenProcessPool as exc:
+                            broken = True
+                            if not retried:   # a worker died: its chunk (and the ones in flight) once more
+                                queue.put_back(chunk)
+                                continue
+                            results, worker = [(None, f"worker process lost ({_one_line(exc)})")] * len(chunk), ""
+                        except Exception as exc:  # noqa: BLE001 - e.g. a result that cannot be pickled
+                            results, worker = [(None, f"worker failed ({_one_line(exc)})")] * len(chunk), ""
+                        for task, (result, error) in zip(chunk, results):
+                            yield Done(task, result, error, worker)
+                if broken:
+                    self._shutdown()
+                    if retried:   # lost twice: what is left fails
+                        while len(queue):
+                            for task in queue.next_chunk():
+                                yield Done(task, None, "worker process lost (twice)", "")
+                    retried = True
+        finally:
+            os.unlink(path)
 
     def _shutdown(self) -> None:
         if self._pool is not None:
@@ -368,22 +449,36 @@ class DaskExecutor:
                               f"runs {digest}")
 
     def run(self, fn, context, tasks, group=str, warm=None) -> Iterator[Done]:
+        """See :class:`Executor`: the context is scattered to every worker once; the chunks
+        (:class:`TaskQueue`) go out as results come back, two per worker in flight."""
         from distributed import as_completed
 
         n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
         ctx = self.client.scatter(context, broadcast=True, hash=False)
-        chunks = chunk_tasks(tasks, group, n_workers, self.max_chunk)
-        futures = {self.client.submit(_run_chunk_dask, fn, ctx, chunk, pure=False): chunk for chunk in chunks}
+        queue = TaskQueue(tasks, group, n_workers, self.max_chunk)
+        futures: dict = {}
+        completed = as_completed()
+
+        def submit() -> None:
+            while len(queue) and len(futures) < 2 * n_workers:
+                chunk = queue.next_chunk()
+                future = self.client.submit(_run_chunk_dask, fn, ctx, chunk, pure=False)
+                futures[future] = chunk
+                completed.add(future)
+
         try:
-            for future in as_completed(list(futures)):
-                chunk = futures[future]
+            submit()
+            for future in completed:
+                chunk = futures.pop(future)
                 try:
-                    worker, results = future.result()
+                    worker, elapsed, results = future.result()
+                    queue.done(chunk, elapsed)
                 except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker after the allowed retries
                     results, worker = [(None, f"dask task failed ({_one_line(exc)})")] * len(chunk), ""
+                future.release()
+                submit()
                 for task, (result, error) in zip(chunk, results):
                     yield Done(task, result, error, worker)
-                future.release()
         finally:
             for future in futures:
                 future.cancel()

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.executors import InProcessExecutor, PoolExecutor, chunk_tasks, make_executor
+from benchmark.executors import InProcessExecutor, PoolExecutor, TaskQueue, make_executor
 from benchmark.errors import UsageError
 from benchmark.registry import load_plant
 from benchmark.runner import RunConfig, run_suite
@@ -56,21 +56,46 @@ def _same_traces(folder_a: Path, folder_b: Path) -> None:
                 assert np.array_equal(fa["runs"][rid][name][()], fb["runs"][rid][name][()]), (rid, name)
 
 
-def test_chunks_group_tasks_and_keep_every_worker_busy():
-    tasks = [(alg, t) for t in range(8) for alg in ("a", "b")]
-    chunks = chunk_tasks(tasks, group=lambda x: x[0], workers=1, max_chunk=16)   # 16 chunks per worker
-    assert chunks == [[(alg, t)] for t in range(8) for alg in ("a", "b")]     # one group's, then the other's
-    big = [(alg, t) for t in range(64) for alg in ("a", "b")]
-    chunks = chunk_tasks(big, group=lambda x: x[0], workers=1, max_chunk=16)   # 8 chunks of 8 per group
-    assert [len(c) for c in chunks] == [8] * 16 and chunks[0] == [("a", t) for t in range(8)]
-    assert chunks[1] == [("b", t) for t in range(8)] and all(len({a for a, _ in c}) == 1 for c in chunks)
-    # one group alone is cut in 16 chunks per worker (at most one task each here); max_chunk bounds a chunk
-    one = chunk_tasks(list(range(16)), group=lambda x: "g", workers=2, max_chunk=16)
-    assert one == [[i] for i in range(16)]
-    assert [len(c) for c in chunk_tasks(list(range(40)), group=lambda x: "g", workers=1, max_chunk=8)] == [3] * 13 + [1]
-    assert [len(c) for c in chunk_tasks(list(range(400)), group=lambda x: "g", workers=1, max_chunk=8)] == [8] * 50
-    assert len(chunk_tasks(list(range(1000)), group=lambda x: "g", workers=2)) == 63   # chunks of 16
-    assert sorted(sum(chunk_tasks(tasks, lambda x: x[0], 3, 2), [])) == sorted(tasks)
+def _drain(queue: TaskQueue, seconds: dict) -> list[list]:
+    """Every chunk the queue hands out, each reported done after its group's cost per task."""
+    chunks = []
+    while len(queue):
+        chunk = queue.next_chunk()
+        assert chunk and len({a for a, _ in chunk}) == 1   # one group per chunk
+        queue.done(chunk, seconds[chunk[0][0]] * len(chunk))
+        chunks.append(chunk)
+    assert queue.next_chunk() == []
+    return chunks
+
+
+def test_task_queue_probes_each_group_then_costliest_first_single_tasks_at_the_end():
+    # the 40-run bench workload: three cheap algorithms (20 ms a run) and one costly (120 ms)
+    tasks = [(alg, t) for t in range(10) for alg in ("m", "d", "a", "y")]
+    seconds = {"m": 0.02, "d": 0.02, "a": 0.02, "y": 0.12}
+    chunks = _drain(TaskQueue(tasks, group=lambda x: x[0], workers=2, max_chunk=16, chunk_s=0.1), seconds)
+    assert chunks[:4] == [[("m", 0)], [("d", 0)], [("a", 0)], [("y", 0)]]   # every group measured first
+    assert chunks[4:13] == [[("y", t)] for t in range(1, 10)]               # then the costliest, one by one
+    # then the cheap ones: 0.1 s / 20 ms = 5 a chunk, cut to remaining // (4 x 2 workers): 27 left -> 3, ...
+    assert [(c[0][0], len(c)) for c in chunks[13:20]] == [("m", 3), ("m", 3), ("m", 2), ("m", 1), ("d", 2), ("d", 2),
+                                                          ("d", 1)]
+    assert [len(c) for c in chunks[20:]] == [1] * 13
+    assert sorted(sum(chunks, [])) == sorted(tasks)                          # each task exactly once
+    # chunks of about chunk_s seconds, bounded by max_chunk and by the tail rule (remaining / (4 workers))
+    many = [("g", i) for i in range(1000)]
+    sizes = [len(c) for c in _drain(TaskQueue(many, lambda x: x[0], workers=2, max_chunk=16, chunk_s=0.1),
+                                     {"g": 0.004})]
+    assert sizes[0] == 1 and sizes[1] == 16 and sizes[-8:] == [1] * 8 and sum(sizes) == 1000
+    sizes = [len(c) for c in _drain(TaskQueue(many, lambda x: x[0], workers=2, max_chunk=8, chunk_s=0.1),
+                                     {"g": 0.02})]
+    assert sizes[1] == 5 and max(sizes) == 5   # 0.1 s / 20 ms
+    # an unmeasured group counts as the costliest; a lost chunk goes back ahead of its group
+    queue = TaskQueue([("a", 0), ("a", 1), ("b", 0), ("b", 1)], lambda x: x[0], workers=1, chunk_s=0.1)
+    first, second = queue.next_chunk(), queue.next_chunk()
+    assert (first, second) == ([("a", 0)], [("b", 0)]) and queue.cost("a") is None
+    queue.done(first, 0.5)
+    assert queue.cost("a") == 0.5 and queue.next_chunk() == [("a", 1)]
+    queue.put_back(second)
+    assert queue.next_chunk() == [("b", 0)] and queue.next_chunk() == [("b", 1)] and len(queue) == 0
 
 
 def test_make_executor_and_bad_worker_counts():
