@@ -7,6 +7,8 @@ dotted field and what was expected.
 """
 from __future__ import annotations
 
+import copy
+import functools
 import math
 import os
 from collections.abc import Mapping
@@ -46,12 +48,22 @@ def data_dir(kind: str) -> Path:
     return packaged if packaged.is_dir() else REPO_ROOT / kind
 
 
+@functools.lru_cache(maxsize=64)
+def _parsed_toml(path: str, mtime_ns: int, size: int) -> dict:
+    """The parsed file, cached while its modification time and size stay the same."""
+    with open(path, "rb") as fh:
+        return tomllib.load(fh)
+
+
 def read_toml(path: Path) -> "Table":
-    """Parse a TOML file into a validating :class:`Table`."""
+    """Parse a TOML file into a validating :class:`Table` (a file read again unchanged is parsed
+    once: a sweep reads the published tables for every table it writes)."""
     path = Path(path)
     try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
+        stat = path.stat()
+        if not path.is_file():
+            raise IsADirectoryError(str(path))
+        data = copy.deepcopy(_parsed_toml(str(path), stat.st_mtime_ns, stat.st_size))
     except FileNotFoundError:
         raise ConfigError(path, "(file)", "file not found") from None
     except IsADirectoryError:
