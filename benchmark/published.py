@@ -81,11 +81,11 @@ _STEP_METRICS = (
     ("max_e", "max e", "max_abs_e_exact|max_abs_e", 1e3),
     ("t_ratio", "T ratio", "t_ratio_exact|t_ratio", 1.0),
 )
-_CHIRP_METRICS = (
-    ("max_e_up", "max e up", "max_abs_up", 1e3, "max_e"),
-    ("max_e_down", "max e down", "max_abs_down", 1e3, "max_e"),
-    ("ms_up", "E(e²) up", "ms_up", 1e6, "ms"),
-    ("ms_down", "E(e²) down", "ms_down", 1e6, "ms"),
+_CHIRP_METRICS = (   # Chen's forms (scoring._exact_chirp), else the default ones of tables without them
+    ("max_e_up", "max e up", "max_e_up_exact|max_abs_up", 1e3, "max_e"),
+    ("max_e_down", "max e down", "max_e_down_exact|max_abs_down", 1e3, "max_e"),
+    ("ms_up", "E(e²) up", "ms_up_exact|ms_up", 1e6, "ms"),
+    ("ms_down", "E(e²) down", "ms_down_exact|ms_down", 1e6, "ms"),
 )
 
 
@@ -436,8 +436,11 @@ def _chirp_section(table: Mapping, level: int, measured: _Measured) -> tuple[str
         missing.append(f"Table III has no simulation row for level {level}")
     units = table.get("units", {})
     parts = [f"### Table III: {table.get('title', '')} — level-{level} row (simulation)", "",
-             f"Published units — max e: {units.get('max_e', '?')}; E(e²): {units.get('ms', '?')}.", "",
-             _table(header, lines), ""]
+             f"Published units — max e: {units.get('max_e', '?')}; E(e²): {units.get('ms', '?')}. Measured as the "
+             "authors' driver computes them (tables with the `*_exact` chirp columns): max e the largest e, signed, "
+             "over the up sweep [T1, T1 + Tb] and over [T1 + Tb + T2, T1 + Tb + 2 T2]; E(e²) the sum of e² over "
+             "each window divided by Tb fs; on the benchmark's chirp generator (`[chirp] generator = \"gipsa\"`).",
+             "", _table(header, lines), ""]
     return "\n".join(parts), missing
 
 

@@ -200,14 +200,17 @@ def resolve_plant(suite: Suite, plant: str | Plant | None = None, plant_data: st
     return load_plant(given or named or DEFAULT_PLANT, plant_data, own_model=own_model)
 
 
-def effective_params(suite: Suite, choice: AlgorithmChoice) -> dict:
+def effective_params(suite: Suite, choice: AlgorithmChoice, test: TestSpec | None = None) -> dict:
     """Suite defaults (``[algorithm_defaults]``) the algorithm knows, then those scoped to it
-    (``[algorithm_defaults.<name>]``), then the user's overrides."""
+    (``[algorithm_defaults.<name>]``), then the test's own for it (``[<table>.algorithm_defaults.<name>]``,
+    given ``test``), then the user's overrides."""
     known = algorithm_class(choice.name).defaults
     params = {k: v for k, v in suite.algorithm_defaults.items() if k in known and not isinstance(v, dict)}
     scoped = suite.algorithm_defaults.get(choice.name)
     if isinstance(scoped, dict):
         params.update(scoped)
+    if test is not None:
+        params.update(test.algorithm_defaults.get(choice.name, {}))
     params.update(choice.params)
     return params
 
@@ -273,7 +276,7 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
     info: dict = {}
     algorithm = None
     try:
-        algorithm = make_algorithm(choice.name, **effective_params(suite, choice))
+        algorithm = make_algorithm(choice.name, **effective_params(suite, choice, test))
         row["params"] = json.dumps(algorithm.params, sort_keys=True)
         alg_seed = int(derive_rng(config.seed, "algorithm", choice.label, test.test_id).integers(2**31))
         try:
@@ -419,7 +422,8 @@ def warm_task(context: RunContext, task: RunTask) -> None:
     n = WARM_SAMPLES
     head = data.inputs[:n] if isinstance(data.inputs, np.ndarray) else LoopInputs(
         data.inputs.y_ext[:n], None if data.inputs.d_in is None else data.inputs.d_in[:n])
-    algorithm = make_algorithm(task.choice.name, **effective_params(context.suite, task.choice))
+    algorithm = make_algorithm(task.choice.name, **effective_params(context.suite, task.choice,
+                                                                    context.suite.test(task.test_id)))
     simulate(plant, algorithm, head, compiled=True, raise_on_divergence=False)
 
 
@@ -553,25 +557,33 @@ def check_buildable(instances: dict, plant: Plant, test: TestSpec | None,
 
 
 def check_algorithm_defaults(suite: Suite) -> None:
-    """Refuse a suite default (``[algorithm_defaults]``) that no registered algorithm has."""
+    """Refuse a suite default (``[algorithm_defaults]``) that no registered algorithm has, and a
+    test's defaults (``[<table>.algorithm_defaults.<name>]``) for an unknown algorithm or parameter."""
     known = set()
     names = set(algorithm_names())
     for name in names:
         known |= set(algorithm_class(name).defaults)
     source = suite.tests[0].source_file if suite.tests else f"suite {suite.name}"
+
+    def check_scoped(file: str, where: str, name: str, params: dict) -> None:
+        if name not in names:
+            raise ConfigError(file, where, "a table named after a registered algorithm (see 'python -m benchmark list')")
+        own = algorithm_class(name).defaults
+        for sub in params:
+            if sub not in own:
+                raise ConfigError(file, f"{where}.{sub}",
+                                  f"a parameter of {name} (see 'python -m benchmark list --params {name}')")
+
     for key, value in suite.algorithm_defaults.items():
         if isinstance(value, dict):
-            if key not in names:
-                raise ConfigError(source, f"algorithm_defaults.{key}",
-                                  "a table named after a registered algorithm (see 'python -m benchmark list')")
-            own = algorithm_class(key).defaults
-            for sub in value:
-                if sub not in own:
-                    raise ConfigError(source, f"algorithm_defaults.{key}.{sub}",
-                                      f"a parameter of {key} (see 'python -m benchmark list --params {key}')")
+            check_scoped(source, f"algorithm_defaults.{key}", key, value)
         elif key not in known:
             raise ConfigError(source, f"algorithm_defaults.{key}",
                               "a parameter of a registered algorithm (see 'python -m benchmark list')")
+    for test in suite.tests:
+        for key, value in test.algorithm_defaults.items():
+            check_scoped(test.source_file or source, f"{test.source_field or test.test_id}.algorithm_defaults.{key}",
+                         key, value)
 
 
 def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | None = None, *,

@@ -37,8 +37,12 @@ plant, and sample ``k`` is at ``t = k / fs``.
 
 A protocol test expands to a list of :class:`Segment` objects over which each tone's
 frequency is linear in time; the disturbance phase is the exact integral of that
-frequency, so it is continuous at every frequency change. A component is on over the
-samples with ``t_on <= k/fs < t_off``; its phase is measured from its ``t_on``.
+frequency, so it is continuous at every frequency change (``[chirp] generator = "gipsa"``:
+the benchmark's own Simulink chirp generator, forward-Euler integrators of frequency and
+phase from t = 0, on which the published chirp results were computed). A protocol table may
+hold ``[<table>.algorithm_defaults.<algorithm>]``: that algorithm's parameters for its tests
+(a driver's per-test settings). A component is on over the samples with
+``t_on <= k/fs < t_off``; its phase is measured from its ``t_on``.
 """
 from __future__ import annotations
 
@@ -368,6 +372,14 @@ class TestSpec:
         General test: ``(t_on, t_off)`` of the scoring windows.
     metrics : MetricSettings
         The suite's metric settings.
+    generator : str
+        Protocol forms: ``"exact"`` (default), the phase the exact integral of the piecewise-
+        linear frequency from ``t_on``; ``"gipsa"``, the benchmark's Simulink chirp generator
+        (:func:`disturbance`).
+    algorithm_defaults : dict
+        Parameters of one algorithm for this test only, ``{algorithm: {parameter: value}}``
+        (a driver's per-test settings, e.g. an entry's adaptation switched off at a chirp's
+        end), applied over the suite's defaults and under the user's ``--param``.
     """
 
     __test__ = False  # not a pytest test class
@@ -390,6 +402,8 @@ class TestSpec:
     compensated_harmonics: int = 0
     """General test: the first ``N`` harmonics of its harmonic set are the compensated ones
     (0: all of them); see :attr:`compensated_numbers`."""
+    generator: str = "exact"
+    algorithm_defaults: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def is_general(self) -> bool:
@@ -789,6 +803,31 @@ class Suite:
                                                            f"(spectral_defaults: {exc})") from None
 
 
+GENERATORS = ("exact", "gipsa")
+"""Disturbance generators of the protocol forms (see :func:`disturbance`)."""
+
+
+def _algorithm_table(table: Table, key: str) -> dict:
+    """``[...algorithm_defaults.<algorithm>]``: one algorithm's parameters (plain values)."""
+    scoped = table.table(key)
+    for sub, item in scoped.data.items():
+        if not isinstance(item, (int, float, str, bool)):
+            raise scoped.error(sub, f"expected a number, string or boolean, got {item!r}")
+    return dict(scoped.data)
+
+
+def _test_defaults(where: Table) -> dict:
+    """A protocol table's ``algorithm_defaults``: tables of one algorithm each."""
+    ad = where.table("algorithm_defaults")
+    out = {}
+    for key, value in ad.data.items():
+        if not isinstance(value, dict):
+            raise ad.error(key, f"expected a table of one algorithm's parameters ([...algorithm_defaults.<algorithm>]), "
+                                f"got {value!r}")
+        out[key] = _algorithm_table(ad, key)
+    return out
+
+
 def _parse(root: Table) -> Suite:
     root.check_keys({"suite", "specification", "algorithm_defaults", "metrics", "simple_step", "step_changes",
                      "chirp", "tests"})
@@ -796,11 +835,7 @@ def _parse(root: Table) -> Suite:
     algorithm_defaults: dict = {}
     for key, value in ad.data.items():
         if isinstance(value, dict):   # [algorithm_defaults.<algorithm>]: for that algorithm only
-            scoped = ad.table(key)
-            for sub, item in scoped.data.items():
-                if not isinstance(item, (int, float, str, bool)):
-                    raise scoped.error(sub, f"expected a number, string or boolean, got {item!r}")
-            algorithm_defaults[key] = dict(scoped.data)
+            algorithm_defaults[key] = _algorithm_table(ad, key)
         elif isinstance(value, (int, float, str, bool)):
             algorithm_defaults[key] = value
         else:
@@ -842,7 +877,7 @@ def _parse(root: Table) -> Suite:
             raise where.error(key, f"unique tests, '{test_id}' appears twice")
 
     def add(test_id: str, kind: str, segments: list[Segment], where: Table,
-            amplitudes: tuple[float, ...] = (), phases: tuple[float, ...] = ()):
+            amplitudes: tuple[float, ...] = (), phases: tuple[float, ...] = (), generator: str = "exact"):
         t_prev = 0.0
         for seg in segments:
             if seg.t_start < t_prev - _EPS:
@@ -857,11 +892,12 @@ def _parse(root: Table) -> Suite:
                                       f"it ends at {segments[-1].t_end:g} s")
         unique(test_id, where, "tones_hz")
         tests.append(TestSpec(name, test_id, kind, amplitude, duration, tuple(segments),
-                              where.source, where.path, amplitudes, phases, metrics=metrics))
+                              where.source, where.path, amplitudes, phases, metrics=metrics,
+                              generator=generator, algorithm_defaults=_test_defaults(where)))
 
     if root.has("simple_step"):
         st = root.table("simple_step")
-        st.check_keys({"t_on", "t_off", "tones_hz", "amplitudes", "phases_deg"})
+        st.check_keys({"t_on", "t_off", "tones_hz", "amplitudes", "phases_deg", "algorithm_defaults"})
         t_on = st.get("t_on", float, nonnegative=True)
         t_off = st.get("t_off", float, positive=True)
         need = max(need_on, metrics.transient_window_after_on_s[1])
@@ -903,7 +939,11 @@ def _parse(root: Table) -> Suite:
 
     if root.has("chirp"):
         ch = root.table("chirp")
-        ch.check_keys({"t_on", "t_sweep", "sweep", "hold", "bands_hz", "amplitudes", "phases_deg"})
+        ch.check_keys({"t_on", "t_sweep", "sweep", "hold", "bands_hz", "amplitudes", "phases_deg", "generator",
+                       "algorithm_defaults"})
+        generator = ch.get("generator", str, "exact")
+        if generator not in GENERATORS:
+            raise ch.error("generator", f"expected one of {', '.join(GENERATORS)}, got {generator!r}")
         t_on = ch.get("t_on", float, nonnegative=True)
         t_sweep = ch.get("t_sweep", float, positive=True)
         sweep = ch.get("sweep", float, positive=True)
@@ -928,7 +968,8 @@ def _parse(root: Table) -> Suite:
                 Segment(t1 + sweep, t1 + sweep + hold, hi, hi),
                 Segment(t1 + sweep + hold, t1 + 2 * sweep + hold, hi, lo),
                 Segment(t1 + 2 * sweep + hold, t1 + 2 * sweep + 2 * hold, lo, lo)]
-        add("chirp-" + "-".join(f"{a:g}to{b:g}" for a, b in zip(lo, hi)), "chirp", segs, ch, amps, phases)
+        add("chirp-" + "-".join(f"{a:g}to{b:g}" for a, b in zip(lo, hi)), "chirp", segs, ch, amps, phases,
+            generator)
 
     for gt in root.tables("tests"):
         gt.check_keys({"id", "kind", "t_on", "t_off", "components", "compensated_harmonics"})
@@ -1055,7 +1096,9 @@ def disturbance(test: TestSpec, fs: float, n_samples: int | None = None, *,
     p : numpy.ndarray
         Protocol forms: ``sum_i amplitude_i * sin(phi_i(t))`` while on, 0 elsewhere;
         ``phi_i`` is the initial phase plus the exact integral of ``2 pi f_i(t)`` from
-        ``t_on``, so it is continuous. General tests: the sum of the components.
+        ``t_on``, so it is continuous (``generator = "gipsa"``: the forward-Euler integrals of
+        the benchmark's chirp generator block from t = 0, :func:`_gipsa_generator`). General
+        tests: the sum of the components.
     freqs : numpy.ndarray, shape (n_tracks, n_samples)
         Instantaneous frequency in Hz (NaN while off) of each tone (protocol forms), or
         of each tone component and each harmonic set's fundamental (general tests).
@@ -1068,6 +1111,8 @@ def disturbance(test: TestSpec, fs: float, n_samples: int | None = None, *,
     freqs = np.full((test.n_tones, n), np.nan)
     amps = test.tone_amplitudes
     phase0 = np.deg2rad(np.asarray(test.phases_deg, dtype=float)) if test.phases_deg else np.zeros(test.n_tones)
+    if test.generator == "gipsa":
+        return _gipsa_generator(test, fs, t, amps, phase0, p, freqs)
     for seg in test.segments:
         mask = _on_mask(t, seg.t_start, seg.t_end)
         tau = t[mask] - seg.t_start
@@ -1078,6 +1123,33 @@ def disturbance(test: TestSpec, fs: float, n_samples: int | None = None, *,
             p[mask] += amps[i] * np.sin(phase)
             freqs[i, mask] = fa + slope * tau
             phase0[i] += 2 * np.pi * (fa * length + 0.5 * slope * length**2)
+    return p, freqs
+
+
+def _gipsa_generator(test: TestSpec, fs: float, t: np.ndarray, amps, phase0: np.ndarray, p: np.ndarray,
+                     freqs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The benchmark's Simulink chirp generator block, sample for sample.
+
+    Per tone, two forward-Euler discrete integrators at ``dt = 1/fs`` running from t = 0: the
+    frequency, from the first segment's start value, integrates the slope of the segment each
+    sample is in (``f[k] = f[k-1] + dt slope[k-1]``); the phase in cycles integrates the
+    frequency (``c[k] = c[k-1] + dt f[k-1]``, ``c[0] = 0``); the output is
+    ``amplitude sin(2 pi c[k] + phase)`` switched on at ``t_on`` and off at ``t_off`` (the
+    block's step gates). Against the exact integral the ramps lag by a sample and the phase
+    drifts by up to about 10 degrees during a sweep (level 1: at most 0.0176 V of 0.1);
+    the seed's Table III is computed on this signal.
+    """
+    dt = 1.0 / fs
+    on = _on_mask(t, test.t_on, test.t_off)
+    for i in range(test.n_tones):
+        slope = np.zeros(t.size)
+        for seg in test.segments:
+            if seg.f_end[i] != seg.f_start[i]:
+                slope[_on_mask(t, seg.t_start, seg.t_end)] = (seg.f_end[i] - seg.f_start[i]) / (seg.t_end - seg.t_start)
+        f = test.segments[0].f_start[i] + np.concatenate(([0.0], np.cumsum(slope[:-1]) * dt))
+        cycles = np.concatenate(([0.0], np.cumsum(f[:-1]) * dt))
+        p[on] += amps[i] * np.sin(2 * np.pi * cycles[on] + phase0[i])
+        freqs[i, on] = f[on]
     return p, freqs
 
 

@@ -22,7 +22,9 @@ Columns by test form:
 * ``step_change``: ``step<j>_hz``, ``e2_step<j>``, ``max_abs_step<j>`` and Chen's forms
   ``e2_step<j>_exact`` (no mean removed), ``max_abs_step<j>_exact`` (over the 3 s after the
   step, about their mean);
-* ``chirp``: ``ms_up``, ``ms_down``, ``max_abs_up``, ``max_abs_down``;
+* ``chirp``: ``ms_up``, ``ms_down``, ``max_abs_up``, ``max_abs_down`` (over each sweep) and
+  Chen's forms ``max_e_up_exact``, ``max_e_down_exact``, ``ms_up_exact``, ``ms_down_exact``
+  (:func:`_exact_chirp`);
 * a general test with harmonic sets on at ``t_off`` (one fundamental ``f0``), over the
   whole periods of the harmonic window ``[t_off - harmonic_window_s, t_off)``:
   ``harm_att_min_db``, ``harm_att_mean_db`` (mean of the per-harmonic dB values),
@@ -235,6 +237,7 @@ def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
         for start, end, direction in test.sweeps():
             row[f"ms_{direction}"] = m.mean_square(y_cl, fs, start, end)
             row[f"max_abs_{direction}"] = m.max_abs(y_cl, fs, start, end)
+        row.update(_exact_chirp(test, fs, y_cl))
     if test.harmonic_components:
         row.update(_harmonic(test, fs, y_ol, y_cl, ms))
     if ms.convergence_tol_hz is not None and estimates_hz is not None and np.size(estimates_hz) \
@@ -244,6 +247,34 @@ def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
             end=int(round(t_off * fs)), interval=int(log_interval), require="estimates")
     if spec:
         _cannot_score(row)
+    return row
+
+
+def _exact_chirp(test: TestSpec, fs: float, y_cl: np.ndarray) -> dict:
+    """Chen's chirp columns (seed Table III, computed as the authors' level-1 driver does).
+
+    Windows: the up sweep ``[T1, T1 + Tb]`` and ``[T1 + Tb + T2, T1 + Tb + 2 T2]`` (the down
+    sweep and the start of the last hold; ``T2`` the hold between the sweeps).
+    ``max_e_<up|down>_exact``: the largest ``e``, signed (their ``max(y)``), over MATLAB's
+    ``a/Ts : b/Ts`` (1-based: from one sample before ``a``); ``ms_<up|down>_exact``: the sum
+    of ``e^2`` over ``a/Ts + 1 : b/Ts`` divided by ``Tb fs``, both windows by the up sweep's
+    length (what reproduces the printed E(e^2)). Empty for a chirp of another shape than
+    hold, sweep up, hold, sweep down.
+    """
+    segs = list(test.segments)
+    ups = [i for i, g in enumerate(segs) if g.f_end != g.f_start and g.f_end[0] > g.f_start[0]]
+    if not ups or ups[0] + 2 >= len(segs) or segs[ups[0] + 2].f_end[0] >= segs[ups[0] + 2].f_start[0]:
+        return {}
+    up, hold = segs[ups[0]], segs[ups[0] + 1]
+    sweep_s, hold_s = up.t_end - up.t_start, hold.t_end - hold.t_start
+    row = {}
+    for direction, a in (("up", up.t_start), ("down", up.t_end + hold_s)):
+        b = a + (sweep_s if direction == "up" else hold_s)
+        i, j = int(round(a * fs)), int(round(b * fs))
+        if j > y_cl.size or i < 1:
+            continue
+        row[f"max_e_{direction}_exact"] = float(np.max(y_cl[i - 1:j]))
+        row[f"ms_{direction}_exact"] = float(np.sum(y_cl[i:j] ** 2) / (sweep_s * fs))
     return row
 
 

@@ -12,6 +12,7 @@ from benchmark.algorithms.chen2013 import state_space
 from benchmark.errors import ConfigError, NotApplicableError
 from benchmark.published import load_published
 from benchmark.registry import load_plant, make_algorithm
+from benchmark.runner import AlgorithmChoice, effective_params
 from benchmark.scenarios import disturbance, load_suite
 from benchmark.scoring import score_test
 from benchmark.simulate import external_output, open_loop, simulate
@@ -111,7 +112,8 @@ def _rows(gipsa_dir, test_ids):
         p, _ = disturbance(test, plant.fs)
         noise = plant.noise.sample(p.size, 0, test.test_id)
         y_ext = external_output(plant, p, noise)
-        res = simulate(plant, make_algorithm("chen2013-l1", data_dir=str(gipsa_dir)), y_ext)
+        params = effective_params(suite, AlgorithmChoice("chen2013-l1"), test)   # the test's driver settings
+        res = simulate(plant, make_algorithm("chen2013-l1", **params, data_dir=str(gipsa_dir)), y_ext)
         out[test_id] = score_test(test, plant.fs, open_loop(plant, y_ext), res.y, open_loop(plant, noise),
                                   metrics=suite.metrics)
     return out
@@ -138,6 +140,19 @@ def test_table_ii_simulation_row_reproduced_to_the_printed_digits(gipsa_dir):
     r95 = rows["step-95"]   # the authors' code on the official models (issue 14)
     assert round(r95["ga_db"], 2) == 25.39 and round(r95["da_min_exact_db"], 2) == 48.33
     assert round(r95["ma_exact_db"], 2) == 4.72 and round(r95["t_ratio_exact"], 4) == 1.0753
+
+
+@pytest.mark.official
+def test_table_iii_level1_row_reproduced_to_the_printed_digits(gipsa_dir):
+    """The chirp: the benchmark's generator, the chirp driver (adaptation on to 29 s), Chen's forms."""
+    (published,) = [r for r in load_published()["tables"]["III"]["simulation"] if r.get("level") == 1]
+    row = _rows(gipsa_dir, ["chirp-50to95"])["chirp-50to95"]
+    assert round(row["max_e_up_exact"] * 1e3, 1) == published["max_e_up"] == 8.8
+    assert round(row["max_e_down_exact"] * 1e3, 1) == published["max_e_down"] == 5.3
+    assert round(row["ms_up_exact"] * 1e6, 2) == published["ms_up"] == 3.83
+    assert round(row["ms_down_exact"] * 1e6, 2) == published["ms_down"] == 2.91
+    # the default forms differ: max |e| over the sweep itself (9.02e-3 up) and its mean square
+    assert row["max_abs_up"] * 1e3 == pytest.approx(9.02, abs=0.01)
 
 
 def test_published_md_adds_the_reproduction(tmp_path):

@@ -1,5 +1,6 @@
 """Scenario suites: the benchmark protocol expanded into tests, and the disturbances."""
 import json
+import math
 import re
 from pathlib import Path
 
@@ -66,6 +67,59 @@ def test_chirp_frequency_is_linear():
     _, f = disturbance(t, FS)
     k = np.arange(int(10 * FS), int(14.5 * FS))
     np.testing.assert_allclose(f[0, k], 50 + (k / FS - 10) * 45 / 4.5, atol=1e-9)
+
+
+def _simulink_chirp(fs, n, t0, t1, tb, t2, f_beg, f_fin, amp):
+    """The benchmark's chirp generator block replayed one sample at a time (forward-Euler
+    discrete integrators, sample time 1/fs, step gates at their times)."""
+    dt = 1.0 / fs
+    freq, cycles, out = f_beg, 0.0, np.zeros(n)
+    for k in range(n):
+        t = k * dt
+        out[k] = amp * math.sin(2 * math.pi * cycles) * (t >= t0 - 1e-9) * (t < t1 + 2 * tb + 2 * t2 - 1e-9)
+        gate = ((t >= t1 - 1e-9) - (t >= t1 + tb - 1e-9) - (t >= t1 + tb + t2 - 1e-9)
+                + (t >= t1 + 2 * tb + t2 - 1e-9))
+        cycles += dt * freq            # y(k+1) = y(k) + dt u(k): the phase integrates the frequency
+        freq += dt * (f_fin - f_beg) / tb * gate
+    return out
+
+
+def test_gipsa_chirp_generator_is_the_benchmark_block_sample_for_sample():
+    test = load_suite("level1").test("chirp-50to95")
+    assert test.generator == "gipsa"
+    p, f = disturbance(test, FS)
+    ref = _simulink_chirp(FS, p.size, 5.0, 10.0, 4.5, 5.0, 50.0, 95.0, 0.1)
+    np.testing.assert_allclose(p, ref, rtol=0, atol=1e-9)
+    k_top = int(14.5 * FS)          # the frequency ramps 0.0125 Hz a sample and reaches 95 Hz exactly
+    assert f[0, k_top] == pytest.approx(95.0, abs=1e-9) and f[0, k_top - 1] == pytest.approx(95.0 - 45 / 4.5 / FS)
+    # against the exact integral: the same frequencies, a phase that drifts during the sweeps only
+    exact, f_exact = disturbance(test.__class__(**{**test.__dict__, "generator": "exact"}), FS)
+    np.testing.assert_allclose(f, f_exact, atol=1e-9, equal_nan=True)
+    gap = np.abs(p - exact)
+    assert 0.015 < gap[int(10 * FS):int(24 * FS)].max() < 0.02 and gap[int(24 * FS):].max() < 1e-9
+    assert gap[:int(10 * FS)].max() < 1e-9   # the 50 Hz hold from 5 s: 250 whole cycles since t = 0
+
+
+def test_test_scoped_algorithm_defaults_and_generator_errors():
+    from benchmark.runner import AlgorithmChoice, check_algorithm_defaults, effective_params
+
+    suite = load_suite("level1")
+    chirp, step = suite.test("chirp-50to95"), suite.test("step-50")
+    assert effective_params(suite, AlgorithmChoice("chen2013-l1"), chirp)["t_off_s"] == 29.0
+    assert "t_off_s" not in effective_params(suite, AlgorithmChoice("chen2013-l1"), step)   # the class default
+    assert effective_params(suite, AlgorithmChoice("chen2013-l1", {"t_off_s": 25.0}), chirp)["t_off_s"] == 25.0
+    assert "t_off_s" not in effective_params(suite, AlgorithmChoice("anbdo-multiq"), chirp)
+    data = suite.to_data()
+    bad = dict(data, chirp={**data["chirp"], "algorithm_defaults": {"no-such-algorithm": {"x": 1}}})
+    with pytest.raises(ConfigError, match=r"field 'chirp.algorithm_defaults.no-such-algorithm': a table named after a registered"):
+        check_algorithm_defaults(Suite.from_data(bad))
+    bad = dict(data, chirp={**data["chirp"], "algorithm_defaults": {"chen2013-l1": {"t_of_s": 29.0}}})
+    with pytest.raises(ConfigError, match=r"field 'chirp.algorithm_defaults.chen2013-l1.t_of_s': a parameter of chen2013-l1"):
+        check_algorithm_defaults(Suite.from_data(bad))
+    with pytest.raises(ConfigError, match=r"chirp.algorithm_defaults.t_off_s.*a table of one algorithm"):
+        Suite.from_data(dict(data, chirp={**data["chirp"], "algorithm_defaults": {"t_off_s": 29.0}}))
+    with pytest.raises(ConfigError, match=r"chirp.generator.*one of exact, gipsa, got 'simulink'"):
+        Suite.from_data(dict(data, chirp={**data["chirp"], "generator": "simulink"}))
 
 
 def test_roundtrip_and_errors():

@@ -219,3 +219,22 @@ def test_exact_step_columns_are_the_authors_forms():
         assert row[f"e2_step{j}_exact"] == pytest.approx(float(np.sum(seg ** 2)), rel=1e-12)
         assert row[f"max_abs_step{j}_exact"] == pytest.approx(float(np.max(np.abs(seg - seg.mean()))), rel=1e-12)
         assert row[f"e2_step{j}_exact"] > row[f"e2_step{j}"]
+
+
+def test_exact_chirp_columns_on_a_synthetic_record():
+    """Chen's chirp forms: signed max over MATLAB's a/Ts : b/Ts, sum of e^2 over a/Ts+1 : b/Ts by Tb fs."""
+    from benchmark.scoring import _exact_chirp
+
+    test = load_suite("level1").test("chirp-50to95")   # up sweep 10-14.5 s, hold 5 s, down 19.5-24 s
+    fs = 800.0
+    y = np.full(int(30 * fs), 0.002)
+    y[int(10 * fs) - 1] = 0.05      # the sample before the up window: in MATLAB's max window, not in the energy
+    y[int(12 * fs)] = -0.09         # a negative spike: counts in max |e| and in the energy, not in the signed max
+    y[int(24.5 * fs) - 1] = 0.03    # the last sample of the down window (24.5 s: T1 + Tb + 2 T2)
+    row = _exact_chirp(test, fs, y)
+    assert row["max_e_up_exact"] == 0.05 and row["max_e_down_exact"] == 0.03
+    n_up = 3600                     # Tb fs
+    assert row["ms_up_exact"] == pytest.approx(((n_up - 1) * 0.002**2 + 0.09**2) / n_up, rel=1e-12)
+    assert row["ms_down_exact"] == pytest.approx(((4000 - 1) * 0.002**2 + 0.03**2) / n_up, rel=1e-12)   # 5 s / 4.5 s
+    # a chirp that does not go up, hold, down (another shape) gets no Chen columns
+    assert _exact_chirp(general_suite([{"type": "tone", "frequency_hz": 70.0}]).tests[0], fs, y) == {}
