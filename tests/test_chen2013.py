@@ -103,17 +103,17 @@ def test_not_applicable_without_the_files_or_with_more_tones(tmp_path):
 
 
 # ---------------------------------------------------------------------------- official models
-def _rows(gipsa_dir, test_ids):
+def _rows(gipsa_dir, test_ids, level: int = 1, algorithm: str = "chen2013-l1"):
     plant = load_plant("gipsa-active-suspension", str(gipsa_dir))
-    suite = load_suite("level1")
+    suite = load_suite(f"level{level}")
     out = {}
     for test_id in test_ids:
         test = suite.test(test_id)
         p, _ = disturbance(test, plant.fs)
         noise = plant.noise.sample(p.size, 0, test.test_id)
         y_ext = external_output(plant, p, noise)
-        params = effective_params(suite, AlgorithmChoice("chen2013-l1"), test)   # the test's driver settings
-        res = simulate(plant, make_algorithm("chen2013-l1", **params, data_dir=str(gipsa_dir)), y_ext)
+        params = effective_params(suite, AlgorithmChoice(algorithm), test)   # the test's driver settings
+        res = simulate(plant, make_algorithm(algorithm, **params, data_dir=str(gipsa_dir)), y_ext)
         out[test_id] = score_test(test, plant.fs, open_loop(plant, y_ext), res.y, open_loop(plant, noise),
                                   metrics=suite.metrics)
     return out
@@ -143,16 +143,20 @@ def test_table_ii_simulation_row_reproduced_to_the_printed_digits(gipsa_dir):
 
 
 @pytest.mark.official
-def test_table_iii_level1_row_reproduced_to_the_printed_digits(gipsa_dir):
-    """The chirp: the benchmark's generator, the chirp driver (adaptation on to 29 s), Chen's forms."""
-    (published,) = [r for r in load_published()["tables"]["III"]["simulation"] if r.get("level") == 1]
-    row = _rows(gipsa_dir, ["chirp-50to95"])["chirp-50to95"]
-    assert round(row["max_e_up_exact"] * 1e3, 1) == published["max_e_up"] == 8.8
-    assert round(row["max_e_down_exact"] * 1e3, 1) == published["max_e_down"] == 5.3
-    assert round(row["ms_up_exact"] * 1e6, 2) == published["ms_up"] == 3.83
-    assert round(row["ms_down_exact"] * 1e6, 2) == published["ms_down"] == 2.91
-    # the default forms differ: max |e| over the sweep itself (9.02e-3 up) and its mean square
-    assert row["max_abs_up"] * 1e3 == pytest.approx(9.02, abs=0.01)
+@pytest.mark.parametrize("level, algorithm, test_id", [(1, "chen2013-l1", "chirp-50to95"),
+                                                        (2, "chen2013-l2", "chirp-50to75-70to95")])
+def test_table_iii_row_reproduced_to_the_printed_digits(gipsa_dir, level, algorithm, test_id):
+    """The chirps: the benchmark's generator, the authors' chirp drivers (level 1: adaptation on to
+    29 s; level 2: F = 4e4 I), Chen's forms (signed max e, sum of e^2 by Tb fs)."""
+    (published,) = [r for r in load_published()["tables"]["III"]["simulation"] if r.get("level") == level]
+    row = _rows(gipsa_dir, [test_id], level, algorithm)[test_id]
+    for key, column, scale in (("max_e_up", "max_e_up_exact", 1e3), ("max_e_down", "max_e_down_exact", 1e3),
+                               ("ms_up", "ms_up_exact", 1e6), ("ms_down", "ms_down_exact", 1e6)):
+        pub = published[key]
+        digits = 0 if isinstance(pub, int) else len(repr(float(pub)).split(".")[1])   # as printed: 8.8, 3.83, 407
+        assert round(row[column] * scale, digits) == pub, (key, row[column] * scale, pub)
+    if level == 1:   # the default forms differ: max |e| over the sweep itself (9.02e-3 up)
+        assert row["max_abs_up"] * 1e3 == pytest.approx(9.02, abs=0.01)
 
 
 def test_published_md_adds_the_reproduction(tmp_path):
