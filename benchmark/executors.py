@@ -54,6 +54,9 @@ MAX_CHUNK = 16
 CHUNK_SECONDS = 0.1
 """Target duration of a chunk of the local pool: long enough for the cost of sending one (about
 a millisecond) not to count, short enough for the last chunks to finish together."""
+IN_FLIGHT_PER_WORKER = 2
+"""Chunks sent ahead per local worker: one running, one queued (the next goes out as soon as
+one comes back)."""
 TAIL_CHUNKS_PER_WORKER = 4
 """A chunk holds at most the remaining tasks over ``TAIL_CHUNKS_PER_WORKER * workers``: the
 chunks shrink to one task as the sweep ends."""
@@ -348,7 +351,7 @@ class PoolExecutor:
                 in_flight: dict = {}
                 broken = False
                 while in_flight or (len(queue) and not broken):
-                    while not broken and len(queue) and len(in_flight) < 2 * self.workers:
+                    while not broken and len(queue) and len(in_flight) < IN_FLIGHT_PER_WORKER * self.workers:
                         chunk = queue.next_chunk()
                         in_flight[pool.submit(_run_chunk_file, fn, token, path, chunk)] = chunk
                     finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
@@ -417,6 +420,7 @@ class DaskExecutor:
         except ImportError:  # pragma: no cover - a dependency of the package
             raise UsageError("--scheduler", address, "the dask[distributed] package installed") from None
         self.address, self.max_chunk, self._cluster = address, int(max_chunk), None
+        self.in_flight_per_worker = IN_FLIGHT_PER_WORKER
         try:
             if address == "local":
                 n = workers or default_workers()
@@ -460,7 +464,7 @@ class DaskExecutor:
         completed = as_completed()
 
         def submit() -> None:
-            while len(queue) and len(futures) < 2 * n_workers:
+            while len(queue) and len(futures) < self.in_flight_per_worker * n_workers:
                 chunk = queue.next_chunk()
                 future = self.client.submit(_run_chunk_dask, fn, ctx, chunk, pure=False)
                 futures[future] = chunk
