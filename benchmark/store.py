@@ -12,12 +12,19 @@ more time than it saves space). gzip, shuffle and Fletcher-32 are HDF5's built-i
         y_ol         (n,)          open-loop residual (baseline controller alone)
         y_noise      (n,)          noise-only open loop (same noise, no disturbance)
         disturbance  (n,)          the disturbance record p of the test
+        disturbance_in (n,)        the disturbance at the plant input, ``d_in`` of
+                                   :mod:`benchmark.simulate` (input-entry components and
+                                   the plant's input noise, e.g. the HDD's rotational
+                                   vibration at the VCM input); only when the loop has one
+                                   (a plant whose disturbance or noise enters at its input,
+                                   or a test with ``entry = "input"`` components)
         attrs: fs, test_id, data_key (digest of suite, plant, seed and test)
     /plants/<plant key>/           frequency responses of the plant's models, on a grid
         f_hz (nf,), nominal_re, nominal_im, controller_re, controller_im
         attrs: plant, plant_model, fs, has_nominal
     /runs/<run id>/                one group per (plant, suite, test, algorithm label, seed)
         t, y_ol, y_noise, disturbance   hard links to the test group's datasets
+        disturbance_in                  (and this one, when the test has it)
         y            (n,)          closed-loop residual
         u            (n,)          applied (saturated) control
         a            (n,)          the algorithm's contribution
@@ -73,6 +80,8 @@ STORE_NAME = "runs.h5"
 """File name of a suite's trace store."""
 LAYOUT_VERSION = 1
 """Version of the layout described in the module docstring."""
+_TEST_ARRAYS = ("t", "y_ol", "y_noise", "disturbance")
+"""The datasets every test group holds (``disturbance_in`` only when the loop has a plant-input record)."""
 _COMPRESSION = {"compression": "gzip", "compression_opts": 1, "shuffle": True, "fletcher32": True}
 _MIN_CHUNKED = 64   # smaller arrays are stored contiguous (filters need chunks, not worth it)
 
@@ -234,7 +243,8 @@ class RunRecord:
     ----------
     run_id : str
     arrays : dict
-        ``t``, ``y`` (closed loop), ``y_ol``, ``y_noise``, ``disturbance``, ``u``, ``a``.
+        ``t``, ``y`` (closed loop), ``y_ol``, ``y_noise``, ``disturbance``, ``u``, ``a`` and,
+        when the loop has a record at the plant input, ``disturbance_in``.
     info : dict
         The algorithm's diagnostics.
     design : dict
@@ -372,7 +382,8 @@ class TraceStore:
                 raise StoreError(f"{self.path}: no finished run '{rid}'")
             try:
                 attrs = {k: _attr(v) for k, v in g.attrs.items()}
-                arrays = {k: g[k][()] for k in ("t", "y", "y_ol", "y_noise", "disturbance", "u", "a")
+                arrays = {k: g[k][()] for k in ("t", "y", "y_ol", "y_noise", "disturbance", "disturbance_in",
+                                                 "u", "a")
                           if traces and k in g}
                 info = {}
                 if "info" in g:
@@ -410,7 +421,8 @@ class TraceStore:
         attrs : mapping
             Attributes of the run group; dicts and lists are stored as JSON.
         test : mapping
-            ``test_id``, ``data_key``, ``fs``, ``y_ol``, ``y_noise``, ``disturbance``.
+            ``test_id``, ``data_key``, ``fs``, ``y_ol``, ``y_noise``, ``disturbance`` and, optional,
+            ``disturbance_in`` (the plant-input record ``d_in``; None or absent: the loop has none).
         plant : mapping, optional
             ``plant_key`` and the responses (``f_hz``, ``nominal`` complex or None, ``controller``).
         design : mapping, optional
@@ -453,8 +465,9 @@ class TraceStore:
             if rid in runs:
                 del runs[rid]
             g = runs.create_group(rid)
-            for name in ("t", "y_ol", "y_noise", "disturbance"):
-                g[name] = tg[name]   # hard link: stored once per test, readable from every run
+            for name in _TEST_ARRAYS + ("disturbance_in",):
+                if name in tg:
+                    g[name] = tg[name]   # hard link: stored once per test, readable from every run
             for name in ("y", "u", "a"):
                 _dataset(g, name, np.asarray(arrays[name], dtype=float))
             ig = g.create_group("info")
@@ -484,8 +497,9 @@ class TraceStore:
         tests = fh.require_group("tests")
         name = slug(str(test["test_id"]))
         tg = tests.get(name)
+        names = _TEST_ARRAYS + (("disturbance_in",) if test.get("disturbance_in") is not None else ())
         if tg is not None and _attr(tg.attrs.get("data_key", "")) == test["data_key"] \
-                and all(k in tg for k in ("t", "y_ol", "y_noise", "disturbance")):
+                and all(k in tg for k in names):
             return tg
         if tg is not None:
             del tests[name]   # runs of an older definition keep their own links to the old data
@@ -493,7 +507,7 @@ class TraceStore:
         fs = float(test["fs"])
         n = np.asarray(test["y_ol"]).size
         _dataset(tg, "t", np.arange(n) / fs)
-        for k in ("y_ol", "y_noise", "disturbance"):
+        for k in names[1:]:
             _dataset(tg, k, np.asarray(test[k], dtype=float))
         tg.attrs["fs"] = fs
         tg.attrs["test_id"] = str(test["test_id"])

@@ -17,7 +17,7 @@ from benchmark.plants.hdd import (HDDPlant, ShapedNoise, build_hdd, fan_filters,
                                   modal_state_space, percent_of_track, rotational_vibration_filter,
                                   shaping_filter, zoh_tf)
 from benchmark.registry import load_plant, plant_file
-from benchmark.scenarios import disturbance, load_suite
+from benchmark.scenarios import disturbance, input_disturbance, load_suite
 from benchmark.simulate import loop_inputs, open_loop
 
 FS = 41760.0
@@ -248,6 +248,41 @@ def test_input_entry_component_goes_to_the_vcm_input(plants):
     assert 3.8 < sigma_nm < 4.8        # as the plant-noise path (measured 4.33 nm over 1 s there)
     # the same component draws the same noise in the full test (seed labels are component indices)
     np.testing.assert_array_equal(input_disturbance(full, FS, seed=3), d)
+
+
+def test_input_disturbance_is_stored_beside_the_traces(tmp_path, plants):
+    """runs.h5 keeps d_in (the rotational vibration at the VCM input): the stored records replay the open loop
+    exactly and the figures still draw."""
+    from helpers import general_data
+    from benchmark.plots import run_figures
+    from benchmark.runner import run_suite
+    from benchmark.scenarios import Suite
+    from benchmark.simulate import LoopInputs
+    from benchmark.store import find_run
+    rv = load_suite("hdd").test("rro58-nrro").components[-2]
+    assert rv.entry == "input"
+    rro = {"type": "harmonics", "fundamental_hz": 120.0, "harmonic_range": [1, 5], "amplitude": 0.05e-9,
+           "phases": "seeded"}
+    data = general_data([{"type": "broadband", "entry": "input", "std": rv.std, "b": list(rv.b), "a": list(rv.a)},
+                         rro], fs_duration=0.4, t_on=0.0, t_off=0.4, test_id="rv", kind="harmonics+broadband",
+                        amplitude=None, metrics={"ga_window_s": 0.2, "residual_window_s": 0.2,
+                                                 "transient_energy_window_s": 0.2, "harmonic_window_s": 0.2,
+                                                 "psd_window_before_off_s": [0.2, 0.0]})
+    data["tests"].append({**data["tests"][0], "id": "rro", "kind": "harmonics", "components": [rro]})
+    suite = Suite.from_data(data, origin="x.toml")
+    frame = run_suite(suite, ["baseline"], plant="hdd-vcm", out=tmp_path, progress=None)
+    assert (frame["error"] == "").all()
+    store, rid = find_run(tmp_path, "rv__baseline")
+    rec = store.read(rid)
+    d_in = input_disturbance(suite.test("rv"), FS, seed=0)
+    np.testing.assert_array_equal(rec.arrays["disturbance_in"], d_in)
+    assert np.std(d_in) > 0
+    y = open_loop(plants["hdd-vcm"], LoopInputs(rec.arrays["disturbance"], rec.arrays["disturbance_in"]))
+    np.testing.assert_array_equal(y, rec.arrays["y_ol"])       # the records are what the loop saw
+    # the RRO test: the VCM input gets the plant's input noise, none on hdd-vcm
+    assert not np.any(store.read(find_run(tmp_path, "rro__baseline")[1]).arrays["disturbance_in"])
+    written, _ = run_figures(rec, tmp_path / "fig", formats=("png",))
+    assert written
 
 
 def test_bad_entry_is_a_one_line_error():
