@@ -781,8 +781,9 @@ def _per_harmonic(row, prefix: str, n: int) -> list[float]:
 
 def _over_floor_db(row, n: int) -> float:
     """Median over the compensated harmonics of the closed-loop amplitude over the NRRO floor, in dB
-    (about -1.6 dB when every harmonic is compensated down to the noise: the median of a Rayleigh
-    amplitude over its RMS)."""
+    (the floor: the NRRO's own amplitude in that bin on the same realisation, ``harm_floor_<h>_db``;
+    0 dB when every harmonic is compensated down to it, negative where the algorithm also rejects
+    some of the NRRO within the bin)."""
     att, floor = _per_harmonic(row, "harm_att", n), _per_harmonic(row, "harm_floor", n)
     return float(pd.Series([f - a for a, f in zip(att, floor)]).median())
 
@@ -881,8 +882,10 @@ def hdd_comparison(frame: pd.DataFrame, algorithm: str = "afc-unknown-plant", pa
         lines += _hdd_case_lines(rows[rows["algorithm_label"] == label], missing if label == algorithm else [])
         lines.append("")
     lines += ["Columns: attenuation per harmonic by synchronous averaging (Fig. 5), theory "
-              "`20 log10((1 - β + α)/(1 - β))`; the NRRO floor of a harmonic is the attenuation the closed "
-              "loop's non-repeatable part allows in its bin (neighbouring DFT bins); the largest amplification is "
+              "`20 log10((1 - β + α)/(1 - β))`; the NRRO floor of a harmonic is the attenuation the non-repeatable "
+              "part allows in its bin: its own amplitude there, computed on the same realisation (the fan, RV and "
+              "noise components alone through the baseline loop, same window: what they leave under any pure "
+              "feedforward such as the frozen replay; no chance element); the largest amplification is "
               "over the uncompensated harmonics 59-174; the excitation's own contribution is the RMS of the PES "
               "at the half-harmonic lines where it lies (closed / open loop); B/A is the identified model against "
               "the true loop over the 58 harmonics (Fig. 3); θ_M ratio: median over the harmonics of "
@@ -896,8 +899,9 @@ def hdd_comparison(frame: pd.DataFrame, algorithm: str = "afc-unknown-plant", pa
               "the same over the 60 Hz bands between the harmonics and the excitation lines (power ratio per band), "
               "i.e. without the excitation's contribution; closed-loop harmonic over the "
               "floor: with the RRO buried in the NRRO (0.05 nm per harmonic), a harmonic compensated down to the "
-              "noise reads about -1.6 dB, and a single bin exceeds the floor by 3 dB with probability e^-2 = 14 % "
-              "(Rayleigh), so the `>= 20 dB or floor - 3 dB` count misses some noise-limited harmonics by chance.", ""]
+              "NRRO reads 0 dB, below 0 where the adaptation also rejects part of the NRRO within the bin, above "
+              "where it leaves RRO or amplifies the NRRO there (a harmonic beyond +3 dB misses the "
+              "`>= 20 dB or floor - 3 dB` count).", ""]
     lines += ["## Figures (curves in the seed, no printed numbers)", "", "| figure | shows | measured as |", "|---|---|---|"]
     lines += [f"| {f['name']} | {f['shows']} | {f['measured']} |" for f in pub["figures"]]
     lines.append("")

@@ -115,6 +115,7 @@ class _TestData:
     y_ol: np.ndarray
     y_noise: np.ndarray
     p: np.ndarray | None = None
+    y_nrro: np.ndarray | None = None
 
 
 def _prepare(plant: Plant, test: TestSpec, seed: int) -> _TestData:
@@ -122,7 +123,21 @@ def _prepare(plant: Plant, test: TestSpec, seed: int) -> _TestData:
     noise = plant.noise.sample(p.size, seed, test.test_id)
     inputs = loop_inputs(plant, p, noise, input_disturbance(test, plant.fs, p.size, seed=seed))
     noise_only = loop_inputs(plant, np.zeros(p.size), noise)
-    return _TestData(inputs, open_loop(plant, inputs), open_loop(plant, noise_only), np.asarray(p, float))
+    return _TestData(inputs, open_loop(plant, inputs), open_loop(plant, noise_only), np.asarray(p, float),
+                     _non_repeatable_open_loop(plant, test, seed, noise))
+
+
+def _non_repeatable_open_loop(plant: Plant, test: TestSpec, seed: int, noise: np.ndarray) -> np.ndarray | None:
+    """On a harmonic test: the baseline loop's response to the non-repeatable part alone (the test's
+    broadband components, wherever they enter, and the plant's noise; the same realisation, since a
+    component draws its noise from its own index). It is what that part leaves in each harmonic's bin
+    for a pure feedforward (a frozen replay) exactly, the floor of the harmonic metrics."""
+    from .scenarios import Broadband
+    if not test.harmonic_components:
+        return None
+    rest = dataclasses.replace(test, components=tuple(c for c in test.components if isinstance(c, Broadband)))
+    p, _ = disturbance(rest, plant.fs, noise.size, seed=seed)
+    return open_loop(plant, loop_inputs(plant, p, noise, input_disturbance(rest, plant.fs, noise.size, seed=seed)))
 
 
 RESPONSE_POINTS = 2049
@@ -287,7 +302,7 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
         row["params"] = json.dumps(algorithm.params, sort_keys=True)   # as used (build may resolve some)
         row.update(score_test(test, plant.fs, data.y_ol, result.y, data.y_noise, suite.specification,
                               suite.metrics, estimates_hz=info.get("freq_hz"),
-                              log_interval=int(info.get("log_interval", 1))))
+                              log_interval=int(info.get("log_interval", 1)), y_nrro=data.y_nrro))
         row["us_per_sample"] = result.us_per_sample
         row.update(_health(result, plant, config))
         row.update(_evaluate(algorithm, info, suite, test, plant, data, result, config))

@@ -33,8 +33,14 @@ Columns by test form:
   The ``harm_att_*`` values are over the compensated harmonics (the first
   ``compensated_harmonics`` of the test's set; all when the test does not say), counted in
   ``harm_n_compensated``; per compensated harmonic ``h``: ``harm_att_<h>_db`` and
-  ``harm_floor_<h>_db``, the attenuation the closed loop's non-repeatable part allows in that
-  harmonic's bin (``20 log10(amp_ol / floor_cl)``, :func:`benchmark.metrics.harmonic_bin_floor`);
+  ``harm_floor_<h>_db``, the attenuation the non-repeatable part allows in that harmonic's bin,
+  ``20 log10(amp_ol / floor)``: with ``y_nrro`` (the runner gives it: the baseline loop's response
+  to the test's broadband components and noise alone, the same realisation) ``floor`` is that
+  record's amplitude in the bin, computed exactly over the same window (what the non-repeatable
+  part leaves there under any pure feedforward, e.g. the frozen replay; an adaptive run's own
+  reaction to it within the bin is not included); ``harm_floor_est_<h>_db`` the estimate from the
+  closed loop's neighbouring DFT bins (:func:`benchmark.metrics.harmonic_bin_floor`: its RMS
+  expectation, which one noise-dominated bin exceeds by 3 dB with probability ``e^-2``);
   over the uncompensated harmonics (when the test has some): ``harm_amp_max_db`` (the largest
   amplification, ``-min att``; negative when every one is attenuated) at ``harm_amp_max_h``;
   ``harm_conv_s``, the time the mean compensated attenuation settles within 3 dB of its final
@@ -134,19 +140,25 @@ def _exact_attenuation(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings
     return row
 
 
-def _harmonic(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings) -> dict:
+def _harmonic(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings, y_nrro=None) -> dict:
     f0, hs, unc = test.fundamental_hz, test.compensated_numbers, test.uncompensated_numbers
     window = ms.harmonic_window(test.t_off)
     att = m.harmonic_attenuation_db(y_ol, y_cl, fs, f0, hs, window)
     j = int(np.argmin(att))
     ol = m.runout_three_sigma(y_ol, fs, f0, window)
     cl = m.runout_three_sigma(y_cl, fs, f0, window)
-    floor = m.harmonic_bin_floor(y_cl, fs, f0, hs, window)
+    estimate = m.harmonic_bin_floor(y_cl, fs, f0, hs, window)
+    floor = estimate if y_nrro is None else m.harmonic_amplitudes(y_nrro, fs, f0, hs, window)
     amp_ol = m.harmonic_amplitudes(y_ol, fs, f0, hs, window)
     extra: dict = {"harm_n_compensated": len(hs)}
-    for h, a, fl, ao in zip(hs, att, floor, amp_ol):
+
+    def over(ao, fl):
+        return float(20.0 * np.log10(ao / fl)) if fl > 0 else math.inf
+
+    for h, a, fl, fe, ao in zip(hs, att, floor, estimate, amp_ol):
         extra[f"harm_att_{h}_db"] = float(a)
-        extra[f"harm_floor_{h}_db"] = float(20.0 * np.log10(ao / fl)) if fl > 0 else math.inf
+        extra[f"harm_floor_{h}_db"] = over(ao, fl)
+        extra[f"harm_floor_est_{h}_db"] = over(ao, fe)
     if unc:
         att_u = m.harmonic_attenuation_db(y_ol, y_cl, fs, f0, unc, window)
         k = int(np.argmin(att_u))
@@ -176,7 +188,7 @@ def _harmonic(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings) -> dict
 def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
                y_noise: np.ndarray, specification: dict | None = None,
                metrics: MetricSettings | None = None, estimates_hz: np.ndarray | None = None,
-               log_interval: int = 1) -> dict:
+               log_interval: int = 1, y_nrro: np.ndarray | None = None) -> dict:
     """All metrics of one test as a flat dict of named columns.
 
     Parameters
@@ -194,6 +206,11 @@ def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
     metrics : MetricSettings, optional
         The suite's metric settings (``Suite.metrics``); default the settings the test
         was parsed with (``test.metrics``, the same object for a parsed suite).
+    y_nrro : numpy.ndarray, optional
+        On a harmonic test: the open loop's response to the non-repeatable part alone (the
+        test's broadband components and noise, same realisation as in ``y_ol``); the
+        ``harm_floor_<h>_db`` columns are then its amplitude in each harmonic's bin, otherwise
+        the neighbouring-bin estimate (``harm_floor_est_<h>_db``, always given).
 
     Returns
     -------
@@ -236,7 +253,7 @@ def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
             row[f"ms_{direction}"] = m.mean_square(y_cl, fs, start, end)
             row[f"max_abs_{direction}"] = m.max_abs(y_cl, fs, start, end)
     if test.harmonic_components:
-        row.update(_harmonic(test, fs, y_ol, y_cl, ms))
+        row.update(_harmonic(test, fs, y_ol, y_cl, ms, y_nrro))
     if ms.convergence_tol_hz is not None and estimates_hz is not None and np.size(estimates_hz) \
             and test.da_tones_hz:
         row["conv_samples"] = m.convergence_time_samples(

@@ -250,26 +250,37 @@ def test_input_entry_component_goes_to_the_vcm_input(plants):
     np.testing.assert_array_equal(input_disturbance(full, FS, seed=3), d)
 
 
-def test_input_disturbance_is_stored_beside_the_traces(tmp_path, plants):
-    """runs.h5 keeps d_in (the rotational vibration at the VCM input): the stored records replay the open loop
-    exactly and the figures still draw."""
+def _rv_suite(fan: bool = False, scale: float = 1.0):
+    """0.4 s: RRO (5 harmonics) with the suite's rotational vibration at the VCM input (test rv; with ``fan``
+    also its largest fan term at the head, listed after the RRO; broadband levels times ``scale``) and the
+    RRO alone (test rro)."""
     from helpers import general_data
-    from benchmark.plots import run_figures
-    from benchmark.runner import run_suite
     from benchmark.scenarios import Suite
-    from benchmark.simulate import LoopInputs
-    from benchmark.store import find_run
-    rv = load_suite("hdd").test("rro58-nrro").components[-2]
-    assert rv.entry == "input"
+    full = load_suite("hdd").test("rro58-nrro").components
+    rv, fan_term = full[-2], full[9]
+    assert rv.entry == "input" and fan_term.entry == "disturbance"
     rro = {"type": "harmonics", "fundamental_hz": 120.0, "harmonic_range": [1, 5], "amplitude": 0.05e-9,
            "phases": "seeded"}
-    data = general_data([{"type": "broadband", "entry": "input", "std": rv.std, "b": list(rv.b), "a": list(rv.a)},
-                         rro], fs_duration=0.4, t_on=0.0, t_off=0.4, test_id="rv", kind="harmonics+broadband",
+    comps = [{"type": "broadband", "entry": "input", "std": scale * rv.std, "b": list(rv.b), "a": list(rv.a)}, rro]
+    if fan:
+        comps.append({"type": "broadband", "std": scale * fan_term.std, "b": list(fan_term.b),
+                      "a": list(fan_term.a)})
+    data = general_data(comps, fs_duration=0.4, t_on=0.0, t_off=0.4, test_id="rv", kind="harmonics+broadband",
                         amplitude=None, metrics={"ga_window_s": 0.2, "residual_window_s": 0.2,
                                                  "transient_energy_window_s": 0.2, "harmonic_window_s": 0.2,
                                                  "psd_window_before_off_s": [0.2, 0.0]})
     data["tests"].append({**data["tests"][0], "id": "rro", "kind": "harmonics", "components": [rro]})
-    suite = Suite.from_data(data, origin="x.toml")
+    return Suite.from_data(data, origin="x.toml")
+
+
+def test_input_disturbance_is_stored_beside_the_traces(tmp_path, plants):
+    """runs.h5 keeps d_in (the rotational vibration at the VCM input): the stored records replay the open loop
+    exactly and the figures still draw."""
+    from benchmark.plots import run_figures
+    from benchmark.runner import run_suite
+    from benchmark.simulate import LoopInputs
+    from benchmark.store import find_run
+    suite = _rv_suite()
     frame = run_suite(suite, ["baseline"], plant="hdd-vcm", out=tmp_path, progress=None)
     assert (frame["error"] == "").all()
     store, rid = find_run(tmp_path, "rv__baseline")
@@ -316,6 +327,40 @@ def test_rro_has_174_harmonics_the_last_at_nyquist():
                       fs_duration=0.1, t_on=0.0, t_off=0.1,
                       metrics={"ga_window_s": 0.05, "residual_window_s": 0.05, "transient_energy_window_s": 0.05,
                                "harmonic_window_s": 0.05, "psd_window_before_off_s": [0.05, 0.0]}).validate_for(FS)
+
+
+def test_nrro_floor_is_the_non_repeatable_part_alone_on_the_same_realisation(plants):
+    """The runner's NRRO record: the baseline loop's response to the broadband components (at the VCM input and at
+    the head, the latter listed after the RRO) and noise alone, the same draws as in y_ol; its harmonic bins are
+    harm_floor_<h>_db exactly, the neighbouring-bin estimate is kept as harm_floor_est_<h>_db."""
+    from benchmark.metrics import harmonic_amplitudes, harmonic_bin_floor
+    from benchmark.runner import _prepare
+    from benchmark.scoring import score_test
+    from benchmark.simulate import LoopInputs
+    plant = plants["hdd-vcm"]
+    suite = _rv_suite(fan=True, scale=0.002)
+    test = suite.test("rv")
+    data = _prepare(plant, test, 5)
+    rro_only = _prepare(plant, dataclasses.replace(test, components=test.harmonic_components), 5)   # same phases
+    assert rro_only.y_nrro is not None and not np.any(rro_only.y_nrro)      # no broadband part, no plant noise
+    # linearity: RRO response + NRRO response = the open loop, to rounding
+    np.testing.assert_allclose(data.y_nrro + rro_only.y_ol, data.y_ol, rtol=0, atol=1e-12 * np.max(np.abs(data.y_ol)))
+    hs, window = list(range(1, 6)), (0.2, 0.4)
+    y_cl = rro_only.y_ol * 1e-4 + data.y_nrro                                # RRO down 80 dB, NRRO as in the baseline
+    row = score_test(test, FS, data.y_ol, y_cl, data.y_noise, metrics=suite.metrics, y_nrro=data.y_nrro)
+    ao = harmonic_amplitudes(data.y_ol, FS, 120.0, hs, window)
+    exact = 20 * np.log10(ao / harmonic_amplitudes(data.y_nrro, FS, 120.0, hs, window))
+    est = 20 * np.log10(ao / harmonic_bin_floor(y_cl, FS, 120.0, hs, window))
+    np.testing.assert_allclose([row[f"harm_floor_{h}_db"] for h in hs], exact, rtol=1e-12)
+    np.testing.assert_allclose([row[f"harm_floor_est_{h}_db"] for h in hs], est, rtol=1e-12)
+    # the closed-loop bin is the NRRO's bin plus 0.01 % of the RRO: on the exact floor (0.05 dB) on every harmonic
+    att = np.array([row[f"harm_att_{h}_db"] for h in hs])
+    assert np.median(exact) > 15.0                                           # the NRRO floor mostly below the RRO
+    assert np.max(np.abs(att - exact)) < 0.05
+    assert not np.allclose(exact, est, atol=0.5)                              # the estimate is another number
+    # without the record, the floor is the estimate (scoring alone)
+    plain = score_test(test, FS, data.y_ol, y_cl, data.y_noise, metrics=suite.metrics)
+    assert plain["harm_floor_3_db"] == pytest.approx(row["harm_floor_est_3_db"], rel=1e-12)
 
 
 # --------------------------------------------------------------------------- scoring over the compensated set
