@@ -86,6 +86,71 @@ def test_identification_without_disturbance_matches_least_squares(plant):
     assert info["n_projections_a"] == 0 and info["control_started"] == 0
 
 
+def test_relative_prefilter_is_b_hat_with_its_roots_reflected_and_pulled_in():
+    from benchmark.algorithms import _afc_kernels as K
+    na = 3
+    icfg = np.zeros(K.N_ICFG, dtype=np.int64)
+    icfg[K.I_NA], icfg[K.I_IDENT] = na, K.IDENT_COMB_REL
+    cfg = np.zeros(K.N_CFG)
+    cfg[K.C_FS], cfg[K.C_WMARGIN] = FS, 0.01
+    st = K.new_state(cfg, icfg, np.array([120.0]), 1, 1, np.zeros(1), 0)
+    o_w = K.vec_offsets(na)["wf"]
+    # B_hat = q^-1 2 (1 - 3 q^-1)(1 - 0.5 q^-1): the root 3 is reflected to 1/3, W monic
+    st.vec[na:2 * na] = 2.0 * np.array([1.0, -3.5, 1.5])
+    assert K._refresh_weight(st, na, o_w)
+    np.testing.assert_allclose(st.vec[o_w:o_w + na], [-(1 / 3 + 0.5), 0.5 / 3, 0.0], rtol=1e-12, atol=1e-15)
+    # |W| is |B_hat| up to a constant
+    zi = np.exp(-2j * np.pi * np.linspace(0, 0.5, 7))
+    wb = np.abs(1 + st.vec[o_w] * zi + st.vec[o_w + 1] * zi ** 2) / np.abs(2 * (1 - 3.5 * zi + 1.5 * zi ** 2))
+    np.testing.assert_allclose(wb, wb[0], rtol=1e-12)
+    # a root on the unit circle is pulled to 1 - weight_margin
+    st.vec[na:2 * na] = [1.0, -1.0, 0.0]                 # B_hat = q^-1 (1 - q^-1)
+    assert K._refresh_weight(st, na, o_w)
+    np.testing.assert_allclose(st.vec[o_w:o_w + na], [-0.99, 0.0, 0.0], atol=1e-12)
+    # comb-oe: W = A_hat itself when it is stable
+    st.icfg[K.I_IDENT] = K.IDENT_COMB_OE
+    st.vec[:na] = [1.2, -0.5, 0.06]                      # A_hat = (1 - 0.2 q^-1)(1 - q^-1 + 0.3 q^-2)
+    assert K._refresh_weight(st, na, o_w)
+    np.testing.assert_allclose(st.vec[o_w:o_w + na], [-1.2, 0.5, -0.06], rtol=1e-12)
+
+
+def _relative_fixed_point(r, lines_hz, na, iterations=20):
+    """The weighted least squares comb-relative converges to, in the frequency domain: the equation error
+    A R - B at the multisine's lines over |B_hat| (iterated), i.e. the relative output error 1 - R_hat/R."""
+    zi = np.exp(-2j * np.pi * lines_hz / FS)
+    m = np.column_stack([zi ** (i + 1) * r for i in range(na)] + [zi ** (i + 1) for i in range(na)])
+    w = np.ones(lines_hz.size)
+    for _ in range(iterations):
+        mw, yw = m * w[:, None], r * w
+        th = np.linalg.lstsq(np.vstack([mw.real, mw.imag]), np.concatenate([yw.real, yw.imag]), rcond=None)[0]
+        w = 1.0 / np.abs(sum(th[na + i] * zi ** (i + 1) for i in range(na)))
+    return th
+
+
+def test_relative_identification_meets_the_model_target(plant):
+    """n_a = 8 (the run-hdd variant): the comb fit is 5.2 dB / 16 deg off, its |A|^2 weighting small at the 6.1
+    and 6.5 kHz modes; weighted by 1/|B_hat| (comb-relative) it is 1.2 dB / 8 deg off after 1 s, near the
+    frequency-domain fixed point of that weighting (0.6 dB / 4 deg)."""
+    n = int(1.0 * FS)
+    inp = loop_inputs(plant, np.zeros(n), np.zeros(n))
+    f = 120.0 * np.arange(1, 59)
+    r_true = loop_figures(plant, f)["R"]
+    worst = {}
+    for ident in ("comb", "comb-relative"):
+        alg = AFCUnknownPlant(excitation_rms=1e-10, control_start_s=1e3, n_a=8, identification=ident)
+        simulate(plant, alg, inp)
+        info = alg.info()
+        d_db, d_deg = an.model_error(r_true, an.identified_response(info["final_theta_a"], info["final_theta_b"],
+                                                                    f, FS))
+        worst[ident] = (np.max(np.abs(d_db)), np.max(np.abs(d_deg)))
+    assert worst["comb"][0] > 5.0 and worst["comb"][1] > 15.0            # measured 5.23 dB / 16.4 deg
+    assert worst["comb-relative"][0] < 1.5 and worst["comb-relative"][1] < 10.0   # measured 1.16 / 7.9
+    lines = np.concatenate([[60.0], 120.0 * np.arange(1, 58) + 60.0])
+    th = _relative_fixed_point(loop_figures(plant, lines)["R"], lines, 8)
+    d_db, d_deg = an.model_error(r_true, an.identified_response(th[:8], th[8:], f, FS))
+    assert np.max(np.abs(d_db)) < 1.0 and np.max(np.abs(d_deg)) < 6.0     # 0.6 dB / 4 deg
+
+
 def test_five_harmonics_reach_the_theoretical_residual(plant):
     inp, y_ol = rro_inputs(plant, 5, 2.0)
     alg = AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5, **FAST)

@@ -35,7 +35,14 @@ with ``theta_M``. ``IDENT_AVERAGED`` does the same on ``e`` averaged synchronous
 ``n``-th pass (and the same for ``a``), gives ``e~(k) = e_bar[k] - e_bar[k - P]``, the
 response to ``a~ = a_bar[k] - a_bar[k - P]`` with the
 non-periodic part (NRRO, noise) averaged down, which removes the equation-error bias the
-NRRO causes. ``theta_M`` is updated by (22) with ``eps`` of (20)-(21) in every case.
+NRRO causes. ``IDENT_COMB_OE`` and ``IDENT_COMB_REL`` run ``IDENT_COMB`` on ``e~``, ``a~``
+filtered by ``1 / W`` (regressors and target alike: ``x_f(k) = x(k) - sum w_i x_f(k-i)``), ``W``
+refreshed every ``I_W_INTERVAL`` samples from the current estimate (:func:`_refresh_weight`):
+the equation error ``A e~ - B a~`` of the comb fit weighs the model error by ``|A|^2``, small
+near the closed loop's resonances; over ``W = A_hat`` (Steiglitz-McBride) it is the output
+error at the fixed point (weight 1), over ``W = B_hat`` the relative output error
+``1 - R_hat / R`` (weight ``1 / |R|^2``, the error the control rule's equilibrium depends on).
+``theta_M`` is updated by (22) with ``eps`` of (20)-(21) in every case.
 
 Projections of Remark 4: from ``control_start`` on, every ``a_check_interval`` samples the
 roots of ``A_hat`` are tested (Schur-Cohn) and, when one is on or outside the unit circle, all are
@@ -49,7 +56,7 @@ control rule (24) starts at ``control_start`` once the identification has starte
 ``B_hat`` is non-zero.
 
 State layout (indices below): ``vec`` holds ``theta`` (``2 n_A``), ``phi``, ``phi~``, the
-scratch ``F^-1 phi`` and the Schur-Cohn row; ``mats[0]`` is ``F^-1``, ``mats[1]`` the
+scratch ``F^-1 phi``, the Schur-Cohn row and the prefilter ``w`` (``n_A``); ``mats[0]`` is ``F^-1``, ``mats[1]`` the
 warm-up sum; ``harm`` has one column per modelled harmonic (rows: frequency, rotation, phasor,
 ``theta_M``, ``theta_M`` at the control start); ``ctrl`` one column per compensated harmonic
 (rows: ``theta_D``, ``D_B^-1``, ``exp(-j i w_h)``; column-wise layouts let the loops over the
@@ -70,14 +77,14 @@ __all__ = ["AFCState", "afc_step", "schur_stable", "new_state"]
 
 # cfg (float parameters)
 C_ALPHA, C_BETA, C_G1_POW, C_G1_FLOOR, C_G2_0, C_G2_K, C_G2_POW, C_G2_FLOOR, C_BFLOOR, C_FS, \
-    C_AMARGIN, C_AVG_FLOOR = range(12)
-N_CFG = 12
+    C_AMARGIN, C_AVG_FLOOR, C_WMARGIN = range(13)
+N_CFG = 13
 # icfg (integer parameters)
 I_WARMUP, I_START, I_LOG, I_RESYNC, I_INV_INTERVAL, I_MODE, I_PROJECT, I_NCTRL, I_IDENT, \
-    I_PERIOD, I_NA, I_CHECK_INTERVAL = range(12)
-N_ICFG = 12
+    I_PERIOD, I_NA, I_CHECK_INTERVAL, I_W_INTERVAL = range(13)
+N_ICFG = 13
 MODE_OFF, MODE_ADAPT, MODE_REPLAY = 0, 1, 2
-IDENT_SEED, IDENT_COMB, IDENT_AVERAGED = 0, 1, 2
+IDENT_SEED, IDENT_COMB, IDENT_AVERAGED, IDENT_COMB_OE, IDENT_COMB_REL = 0, 1, 2, 3, 4
 # cnt (integer counters)
 K_NEXT, K_READY, K_STARTED, K_ROWS, K_NPROJ_A, K_NFLOOR, K_NSAMPLES, K_NID = range(8)
 N_CNT = 8
@@ -96,9 +103,10 @@ AFCState = namedtuple("AFCState", ["cfg", "icfg", "cnt", "sc", "vec", "mats", "h
 
 
 def vec_offsets(na: int) -> dict[str, int]:
-    """Offsets of ``theta``, ``phi``, ``phic``, ``pphi``, ``work`` in ``vec`` (and its size)."""
+    """Offsets of ``theta``, ``phi``, ``phic``, ``pphi``, ``work``, ``wf`` in ``vec`` (and its size)."""
     nt = 2 * na
-    return {"theta": 0, "phi": nt, "phic": 2 * nt, "pphi": 3 * nt, "work": 4 * nt, "size": 4 * nt + 2 * (na + 1)}
+    return {"theta": 0, "phi": nt, "phic": 2 * nt, "pphi": 3 * nt, "work": 4 * nt, "wf": 4 * nt + 2 * (na + 1),
+            "size": 4 * nt + 2 * (na + 1) + na}
 
 
 def log_width(na: int, nh: int) -> int:
@@ -185,6 +193,58 @@ def _project_a(st, na, w0):
     for i in range(na):
         scale *= lam
         vec[i] *= scale
+    return True
+
+
+@numba.njit(cache=True)
+def _refresh_weight(st, na, o_w):
+    """The prefilter ``W`` of the weighted comb identifications from the current estimates (True when set).
+
+    ``IDENT_COMB_OE``: ``W = A_hat`` (Steiglitz-McBride: at the fixed point the equation error
+    ``A e~ - B a~`` divided by ``A_hat`` is the output error ``e~ - (B/A) a~``);
+    ``IDENT_COMB_REL``: ``W = B_hat`` without its delay (the equation error over ``B_hat`` is the
+    relative output error ``(e~ - (B/A) a~) / (B/A)`` at the fixed point). Only ``|W(e^jw)|``
+    matters: roots outside the unit circle are reflected to ``1 / conj(z)`` and every root is
+    pulled radially to at most ``1 - C_WMARGIN`` (a stable ``1/W``); ``W`` is then made monic,
+    ``W = 1 + w_1 q^-1 + ... + w_m q^-m`` with ``w`` in ``vec[o_w:o_w+na]`` (``m = n_A`` or ``n_A - 1``).
+    """
+    vec = st.vec
+    rel = st.icfg[I_IDENT] == IDENT_COMB_REL
+    m = na - 1 if rel else na
+    if m <= 0:
+        return False
+    c = np.empty(m + 1, dtype=np.complex128)
+    if rel:
+        big = 0.0
+        for i in range(na):
+            big = max(big, abs(vec[na + i]))
+        if big == 0.0 or abs(vec[na]) < 1e-9 * big:
+            return False
+        for i in range(na):
+            c[i] = vec[na + i] / vec[na]
+    else:
+        c[0] = 1.0
+        for i in range(na):
+            c[i + 1] = -vec[i]
+    for i in range(m + 1):
+        if not np.isfinite(c[i].real):
+            return False
+    roots = np.roots(c)
+    rmax = 1.0 - st.cfg[C_WMARGIN]
+    w = np.zeros(m + 1, dtype=np.complex128)
+    w[0] = 1.0
+    for j in range(m):
+        z = roots[j]
+        r = abs(z)
+        if r > 1.0:
+            z = 1.0 / np.conj(z)
+            r = 1.0 / r
+        if r > rmax:
+            z = z * (rmax / r)
+        for i in range(j + 1, 0, -1):        # (1 - z q^-1) times the product so far
+            w[i] = w[i] - z * w[i - 1]
+    for i in range(na):
+        vec[o_w + i] = w[i + 1].real if i < m else 0.0
     return True
 
 
@@ -326,6 +386,7 @@ def afc_step(st, k, y, u_prev):
     na = icfg[I_NA]
     nt = 2 * na
     o_phi, o_phic, o_pphi, o_work = nt, 2 * nt, 3 * nt, 4 * nt
+    o_w = o_work + 2 * (na + 1)
     if k != cnt[K_NEXT] or k % icfg[I_RESYNC] == 0:
         _resync(harm, k, cfg[C_FS])
     cnt[K_NEXT] = k + 1
@@ -359,7 +420,8 @@ def afc_step(st, k, y, u_prev):
         j2 = k % (2 * period)
         jp = (j2 + period) % (2 * period)           # k - P on the 2P ring
         a_in = u + ua                               # everything injected at the plant input
-        if icfg[I_IDENT] == IDENT_COMB:
+        ident = icfg[I_IDENT]
+        if ident != IDENT_AVERAGED:
             du = a_in - ring[1, jp]
             ring[1, j2] = a_in
             j = k % period
@@ -376,6 +438,14 @@ def afc_step(st, k, y, u_prev):
             de = ring[2, j2] - ring[2, jp]
             du = ring[3, j2] - ring[3, jp]
             first = 2 * period + na
+        if ident >= IDENT_COMB_OE:
+            # the weighted forms: e~, a~ through 1/W (phic holds the filtered past)
+            if cnt[K_READY] != 0 and k % icfg[I_W_INTERVAL] == 0:
+                _refresh_weight(st, na, o_w)
+            for i in range(na):
+                wi = vec[o_w + i]
+                de -= wi * vec[o_phic + i]
+                du -= wi * vec[o_phic + na + i]
         if k >= first:
             ec = de
             for i in range(nt):

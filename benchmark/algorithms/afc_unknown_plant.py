@@ -25,6 +25,11 @@ What differs from the equations as printed, and why (each selectable):
   ``"compensated"``: ``theta_M`` over the compensated harmonics only.
 * ``identification = "comb"`` (default): ``theta_A, theta_B`` are updated by the recursion of
   (22) on period-differenced signals ``e(k) - e(k-P)``, ``a(k) - a(k-P)`` (``a = u + u_A``).
+  This equation-error fit weighs the model error by ``|A|^2``; ``"comb-oe"`` filters those
+  signals by ``1/A_hat`` (Steiglitz-McBride: output-error weighting at the fixed point),
+  ``"comb-relative"`` by ``1/B_hat`` (the relative error ``1 - R_hat/R``, the one the
+  equilibrium of (24) depends on), the prefilter refreshed every ``weight_interval`` samples
+  (:mod:`benchmark.algorithms._afc_kernels`).
   As printed (``"seed"``), ``theta_AB`` shares the periodic part of the a-priori error with
   ``theta_M``: the plant model is then pulled far off by the runout (20 dB on the HDD,
   ``tests/test_afc_unknown_plant.py``). ``"averaged"``: the same on a synchronous average of
@@ -89,7 +94,9 @@ __all__ = ["AFCUnknownPlant", "compensated_frequencies", "excitation_record", "s
 
 EXCITATIONS = ("multisine", "white", "none")
 MODEL_HARMONICS = ("all", "compensated")
-IDENTIFICATIONS = ("comb", "averaged", "seed")
+IDENTIFICATIONS = ("comb", "comb-oe", "comb-relative", "averaged", "seed")
+_IDENT_CODES = {"comb": K.IDENT_COMB, "comb-oe": K.IDENT_COMB_OE, "comb-relative": K.IDENT_COMB_REL,
+                "averaged": K.IDENT_AVERAGED}
 
 
 def compensated_frequencies(context: LoopContext, n_harmonics: int, fundamental_hz: float) -> np.ndarray:
@@ -228,6 +235,8 @@ class AFCUnknownPlant(KernelAlgorithm):
         "model_harmonics": "all",
         "identification": "comb",
         "average_memory": 64.0,
+        "weight_interval": 4176,
+        "weight_margin": 0.01,
         "excitation": "multisine",
         "excitation_rms": 0.0,
         "excitation_tilt": 0.0,
@@ -259,9 +268,15 @@ class AFCUnknownPlant(KernelAlgorithm):
                                  "(the disturbance model, n = 174 on the HDD) or the compensated ones only",
                                  choices=MODEL_HARMONICS),
         "identification": Param("regressor of the theta_A, theta_B update: period-differenced signals "
-                                "(comb; needs fs / f0 an integer), the same on e averaged over 2 periods "
+                                "(comb; needs fs / f0 an integer), the same filtered by 1/A_hat (comb-oe: "
+                                "Steiglitz-McBride, output-error weighting) or by 1/B_hat (comb-relative: "
+                                "relative output error), the same on e averaged over 2 periods "
                                 "(averaged; multisine excitation) or eq. 22 as written (seed)",
                                 choices=IDENTIFICATIONS),
+        "weight_interval": Param("samples between two refreshes of the prefilter of comb-oe / comb-relative",
+                                 "samples", 1, 10**9),
+        "weight_margin": Param("the prefilter's roots are pulled to a modulus of at most 1 - weight_margin",
+                               "", 0.0, 1.0, open_low=True, open_high=True),
         "average_memory": Param("memory of the synchronous average of 'averaged', in passes of 2 periods",
                                 "", 1.0),
         "excitation": Param("exogenous excitation u of the identification", choices=EXCITATIONS),
@@ -343,6 +358,8 @@ class AFCUnknownPlant(KernelAlgorithm):
         icfg[K.I_RESYNC] = p["resync"]
         icfg[K.I_INV_INTERVAL] = p["inverse_interval"]
         icfg[K.I_CHECK_INTERVAL] = p["a_check_interval"]
+        icfg[K.I_W_INTERVAL] = p["weight_interval"]
+        cfg[K.C_WMARGIN] = p["weight_margin"]
         icfg[K.I_MODE] = mode
         icfg[K.I_PROJECT] = int(bool(p["project_a"]))
         icfg[K.I_NCTRL] = n_ctrl
@@ -352,14 +369,14 @@ class AFCUnknownPlant(KernelAlgorithm):
                               "'comb' or 'seed' with a white excitation ('averaged' needs the multisine, "
                               "periodic over two revolutions)")
         cfg[K.C_AVG_FLOOR] = 1.0 / p["average_memory"]
-        if mode == K.MODE_ADAPT and p["identification"] in ("comb", "averaged"):
+        if mode == K.MODE_ADAPT and p["identification"] in _IDENT_CODES:
             f0 = float(p["fundamental_hz"]) or float(freqs[:n_ctrl].min())
             period = int(round(fs / f0))
             if abs(fs / f0 - period) > 1e-9 or np.any(np.abs(freqs / f0 - np.round(freqs / f0)) > 1e-9):
                 raise ConfigError(f"algorithm {self.name}", "identification",
                                   f"'seed' on this plant: 'comb' needs harmonics of a fundamental f0 with "
                                   f"fs / f0 an integer, got fs / f0 = {fs / f0:.6g}")
-            icfg[K.I_IDENT] = K.IDENT_COMB if p["identification"] == "comb" else K.IDENT_AVERAGED
+            icfg[K.I_IDENT] = _IDENT_CODES[p["identification"]]
         icfg[K.I_PERIOD] = period
         icfg[K.I_NA] = na
         xd = np.stack([re, im]) if mode == K.MODE_REPLAY else None
