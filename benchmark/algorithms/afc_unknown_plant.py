@@ -29,7 +29,14 @@ What differs from the equations as printed, and why (each selectable):
   signals by ``1/A_hat`` (Steiglitz-McBride: output-error weighting at the fixed point),
   ``"comb-relative"`` by ``1/B_hat`` (the relative error ``1 - R_hat/R``, the one the
   equilibrium of (24) depends on), the prefilter refreshed every ``weight_interval`` samples
-  (:mod:`benchmark.algorithms._afc_kernels`).
+  (:mod:`benchmark.algorithms._afc_kernels`). Measured on suite ``hdd`` (RRO only, 14 s): with
+  ``n_a = 8``, ``"comb-relative"`` brings the worst model error over the 58 harmonics from
+  3.7-5.1 dB / 27-59 deg to 0.8-1.6 dB / 5-9 deg on the three temperature cases; with Table I's
+  ``n_a = 5`` no weighting reaches 3 dB (the order is the limit: 7.3-9.0 dB / 55-83 deg);
+  ``"comb-oe"`` is worse than ``"comb"`` (10.5 dB / 69 deg at ``n_a = 5`` on hdd-vcm, and with
+  ``n_a = 8`` it diverges there: the recursive Steiglitz-McBride iteration needs the least
+  squares settled between refreshes). With the NRRO on, neither helps (the equation error stays
+  biased by the coloured noise: 37-46 dB off).
   As printed (``"seed"``), ``theta_AB`` shares the periodic part of the a-priori error with
   ``theta_M``: the plant model is then pulled far off by the runout (20 dB on the HDD,
   ``tests/test_afc_unknown_plant.py``). ``"averaged"``: the same on a synchronous average of
@@ -235,7 +242,7 @@ class AFCUnknownPlant(KernelAlgorithm):
         "model_harmonics": "all",
         "identification": "comb",
         "average_memory": 64.0,
-        "weight_interval": 4176,
+        "weight_interval": 348,
         "weight_margin": 0.01,
         "excitation": "multisine",
         "excitation_rms": 0.0,
@@ -273,8 +280,8 @@ class AFCUnknownPlant(KernelAlgorithm):
                                 "relative output error), the same on e averaged over 2 periods "
                                 "(averaged; multisine excitation) or eq. 22 as written (seed)",
                                 choices=IDENTIFICATIONS),
-        "weight_interval": Param("samples between two refreshes of the prefilter of comb-oe / comb-relative",
-                                 "samples", 1, 10**9),
+        "weight_interval": Param("samples between two refreshes of the prefilter of comb-oe / comb-relative "
+                                 "(348: one revolution at 41.76 kHz)", "samples", 1, 10**9),
         "weight_margin": Param("the prefilter's roots are pulled to a modulus of at most 1 - weight_margin",
                                "", 0.0, 1.0, open_low=True, open_high=True),
         "average_memory": Param("memory of the synchronous average of 'averaged', in passes of 2 periods",
