@@ -57,12 +57,15 @@ run-robustness: $(STAMP)
 # Shahsavari, Pan & Horowitz section V.A on the HDD VCM (scenarios/hdd.toml): afc-unknown-plant with
 # Table I's parameters on the room-temperature plant and both temperature cases (variants of hdd-vcm),
 # RRO alone and with the broadband disturbances, then the same with an 8th-order identified model
-# (n_a = 8: the 6.1/6.5 kHz modes that n_A = 5 cannot fit); the rows merge into $(OUT)/hdd
+# (n_a = 8: the 6.1/6.5 kHz modes that n_A = 5 cannot fit), and that model fitted in relative error
+# (identification = comb-relative: the comb fit weighted by 1/|B_hat|); the rows merge into $(OUT)/hdd
 # (summary.csv, summary.md, published.md with the seed's numbers beside the measured ones).
 run-hdd: $(STAMP)
 	@set -e; for plant in $(HDD_CASES); do \
 	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant --plant $$plant --out $(OUT) $(RUN_ARGS); \
 	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant --param n_a=8 --plant $$plant --out $(OUT) $(RUN_ARGS); \
+	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant --param n_a=8 --param identification=comb-relative \
+	    --plant $$plant --out $(OUT) $(RUN_ARGS); \
 	done
 
 # The quick HDD suite (3 s, fast gains) on the three plant cases, for the thresholds (about 30 s).

@@ -785,7 +785,7 @@ def _over_floor_db(row, n: int) -> float:
     0 dB when every harmonic is compensated down to it, negative where the algorithm also rejects
     some of the NRRO within the bin)."""
     att, floor = _per_harmonic(row, "harm_att", n), _per_harmonic(row, "harm_floor", n)
-    return float(pd.Series([f - a for a, f in zip(att, floor)]).median())
+    return float(pd.Series([f - a for a, f in zip(att, floor)]).median())   # inf: no NRRO (RRO-only test)
 
 
 def _broadband_count(row, n: int) -> int:
@@ -833,7 +833,7 @@ def _hdd_case_lines(rows: pd.DataFrame, missing: list[str]) -> list[str]:
                 (f"{_cell(_num(r, 'interline_amp_max_db'), t['amp_db'], '{:.2f}')} @ "
                  f"{r.get('interline_amp_max_hz', math.nan):.0f}") if _num(r, "interline_amp_max_db") is not None
                 else "-",
-                f"{_over_floor_db(r, n):+.1f}",
+                f"{_over_floor_db(r, n):+.1f}" if math.isfinite(_over_floor_db(r, n)) else "- (no NRRO)",
             ]) + " |")
     return lines
 

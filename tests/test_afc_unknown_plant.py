@@ -237,9 +237,11 @@ def test_seed_regressor_is_biased_by_the_runout(plant):
     assert errs["seed"] > 10.0 and errs["comb"] < 1.5
 
 
-def test_compiled_equals_interpreted(plant):
+@pytest.mark.parametrize("ident", ["comb", "comb-relative"])
+def test_compiled_equals_interpreted(plant, ident):
     inp, _ = rro_inputs(plant, 58, 0.06)
-    kw = dict(excitation_rms=1e-10, control_start_s=0.02, inverse_interval=1, a_check_interval=1)
+    kw = dict(excitation_rms=1e-10, control_start_s=0.02, inverse_interval=1, a_check_interval=1,
+              identification=ident, weight_interval=100)
     a = simulate(plant, AFCUnknownPlant(**kw), inp, compiled=True)
     b = simulate(plant, AFCUnknownPlant(**kw), inp, compiled=False)
     np.testing.assert_allclose(a.y, b.y, rtol=1e-9, atol=1e-22)
