@@ -145,11 +145,14 @@ RESPONSE_POINTS = 2049
 
 
 def plant_responses(plant: Plant, key: str) -> dict:
-    """The plant's nominal-model and controller frequency responses on a grid (for the store's plots)."""
+    """The plant's nominal-model and controller frequency responses on a grid (for the store's plots;
+    a pole on the unit circle, e.g. a controller's integrator at 0 Hz, leaves a non-finite value there)."""
     f = np.linspace(0.0, plant.fs / 2, RESPONSE_POINTS)
-    nominal = plant.nominal.freq_response(f) if plant.nominal is not None else None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nominal = plant.nominal.freq_response(f) if plant.nominal is not None else None
+        controller = plant.controller.freq_response(f)
     return {"plant_key": key, "plant": plant.name, "plant_model": plant.model_source, "fs": plant.fs,
-            "f_hz": f, "nominal": nominal, "controller": plant.controller.freq_response(f)}
+            "f_hz": f, "nominal": nominal, "controller": controller}
 
 
 @dataclass
