@@ -634,3 +634,102 @@ def test_set_rule_runs_and_equals_the_shared_alpha_at_its_limit():
         simulate(plant, make_algorithm("anbdo-multiq", alpha_rule="set", alpha_set_min=0.97, **common), y_ext)
     with pytest.raises(ConfigError, match="alpha_rule"):
         simulate(plant, make_algorithm("anbdo-fir", alpha_rule="set"), y_ext)
+
+
+# ----------------------------------------------------------------------------------------------
+# alpha rule "psd": per-tone dampings against the window-averaged |S| and the Nyquist margin
+def _psd_state(n, plant=None, **params):
+    plant = plant or load_plant("gipsa-active-suspension", own_model=True)
+    algo = make_algorithm("anbdo-multiq", n=n, alpha_rule="psd", **params)
+    algo.reset(plant.loop_context(100))
+    return algo._state, plant.fs
+
+
+def _psd_reference(st, x, aq, fs):
+    """Window-averaged |S|^2 (peak, at the tones), min |L| and the winding of L, in numpy."""
+    from benchmark.algorithms.anbdo import psd_rule_grid  # noqa: F401  (the grid the state holds)
+    from benchmark.qfilter import q_cascade_response
+
+    n = x.size
+    st.alpha_q[:] = aq
+    K._set_q(st, x, n, st.alpha_q)
+    R = st.set_resp
+    w = R[0].real
+    q = q_cascade_response(st.qnum, st.qden, w, iir=True)
+    s2 = np.abs((1.0 - R[2] * q) / (R[4] + q * R[3])) ** 2
+    h = int(st.PI[K.PI_PSD])
+    kern = R[5, :2 * h + 1].real
+    ext = np.concatenate([s2[h:0:-1], s2, s2[-2:-h - 2:-1]])          # reflected at 0 and pi
+    avg = np.convolve(ext, kern[::-1], mode="valid")
+    lg = 1.0 + q * R[3] / R[4]
+    turns = np.sum(np.angle(lg[1:] / lg[:-1])) / np.pi
+    at = np.rint(np.arccos(x / 2.0) / (w[1] - w[0])).astype(int)
+    return avg.max(), np.abs(lg).min(), turns, avg[at]
+
+
+@pytest.mark.parametrize("tones, expected", [
+    ((90.0,), [0.885]), ((95.0,), [0.93]), ((55.0,), [0.88]),
+    ((60.0, 80.0), [0.935, 0.93]), ((70.0, 90.0), [0.9525, 0.9525]), ((75.0, 95.0), [0.96, 0.96]),
+    ((55.0, 70.0, 85.0), [0.965, 0.965, 0.9625])])
+def test_psd_rule_alphas_on_the_gipsa_model(tones, expected):
+    """The dampings the rule picks for tone sets on the project's GIPSA model (defaults: 5 dB,
+    margin 0.3, widest 0.88, alpha 0.93 / 0.96 / 0.97 for 1 / 2 / 3 tones): wide in mid-band,
+    narrower next to the 98.5 Hz anti-resonance, 95 Hz at its narrowest. The chosen Q meets
+    the bounds (the 5 dB one raised to the narrowest notches' own peak where those exceed
+    it), the kernel's peaks equal an independent numpy evaluation, and one step wider on any
+    tone not at alpha_set_min breaks a bound."""
+    n = len(tones)
+    st, fs = _psd_state(n)
+    x = np.sort(2.0 * np.cos(2.0 * np.pi * np.asarray(tones) / fs))[::-1].copy()
+    aq = np.zeros(n)
+    K.psd_alphas(st, x, n, aq)
+    np.testing.assert_allclose(aq, expected, atol=1e-12)
+    alpha = st.P[K.P_SET_AMAX]
+    peak0, marg0, _, _ = _psd_reference(st, x, np.full(n, alpha), fs)
+    s_b, m_b = max(10 ** 0.5, peak0), min(0.3, marg0)
+    peak, marg, turns, at = _psd_reference(st, x, aq, fs)
+    kp, km, kt = K.psd_eval(st, x, n, aq)
+    assert kp == pytest.approx(peak, rel=1e-9) and km == pytest.approx(marg, rel=1e-9)
+    assert kt == pytest.approx(turns, abs=1e-9) and abs(turns) < 0.5
+    np.testing.assert_allclose(st.set_resp[5, 17:17 + n].real, at, rtol=1e-9)
+    assert peak <= s_b * (1 + 1e-12) and marg >= m_b * (1 - 1e-12)
+    for i in range(n):
+        if aq[i] > 0.88 + 1e-9:
+            wider = aq.copy()
+            wider[i] -= 0.0025
+            p_w, m_w, t_w, _ = _psd_reference(st, x, wider, fs)
+            assert p_w > s_b or m_w < m_b or abs(t_w) > 0.5
+
+
+def test_psd_rule_margin_binds():
+    """A mismatch Delta = -0.8 over 92-100 Hz and a loose |S| bound (20 dB): min |1 + Q Delta/(1 + G C)|
+    is what binds (alpha_psd_margin = 0.2; the narrowest notches give 0.267). The 96 Hz tone
+    widens to alpha_set_min (which moves the mismatch band off its largest |Q|); the 60 Hz tone
+    stopped at 0.9475 when a step crossed the margin while the 96 Hz notch was still narrower
+    (a refused tone is not tried again: the search is greedy)."""
+    st, fs = _psd_state(2, synthetic_plant(), inverse="ls", alpha=0.96, alpha_set_min=0.9, alpha_psd_db=20.0,
+                        alpha_psd_margin=0.2)
+    f = st.set_resp[0].real * fs / (2 * np.pi)
+    st.set_resp[3] = np.where((f > 92.0) & (f < 100.0), -0.8, 0.0)
+    x = _x((60.0, 96.0))
+    _, m0, _, _ = _psd_reference(st, x, np.array([0.96, 0.96]), fs)
+    assert m0 == pytest.approx(0.267, abs=5e-4)
+    aq = np.zeros(2)
+    K.psd_alphas(st, x, 2, aq)
+    np.testing.assert_allclose(aq, [0.9475, 0.9], atol=1e-12)
+    _, marg, turns, _ = _psd_reference(st, x, aq, fs)
+    assert marg >= 0.2 and abs(turns) < 0.5
+
+
+def test_alpha_scale_scales_the_shared_damping():
+    """alpha_scale = 1.002 with alpha = 0.96 runs the loop of alpha = 0.96192 (to rounding)."""
+    plant = synthetic_plant(_White(1e-4))
+    n = 1600
+    y_ext = external_output(plant, tone(63.0, n, k_on=300) + tone(81.0, n, k_on=300),
+                            plant.noise.sample(n, 3, "x"))
+    common = dict(n=2, inverse="ls", warm_s=0.1)
+    a = simulate(plant, make_algorithm("anbdo-multiq", alpha=0.96, alpha_scale=1.002, **common), y_ext)
+    b = simulate(plant, make_algorithm("anbdo-multiq", alpha=0.96 * 1.002, **common), y_ext)
+    c = simulate(plant, make_algorithm("anbdo-multiq", alpha=0.96, **common), y_ext)
+    np.testing.assert_allclose(a.y, b.y, rtol=1e-9, atol=1e-15)
+    assert np.max(np.abs(a.y - c.y)) > 1e-9

@@ -40,6 +40,7 @@ module (``qfilter``, ``_anbdo_tones``, ``lti``) clear ``__pycache__`` to recompi
 """
 from __future__ import annotations
 
+import cmath
 import math
 
 import numba
@@ -52,10 +53,10 @@ from ._anbdo_state import (  # noqa: F401  (re-exported: the kernel's state and 
     P_ALPHA_Q, P_ALPHA_RATE, P_ATAB_DF, P_ATAB_F0, P_C_COMP, P_C_ERR, P_C_FAST, P_C_FLOOR, P_C_JREF,
     P_C_SLOW, P_C_VEL, P_C_VEL_OFF, P_F0_OE, P_F0_RLS, P_F_MAX, P_FS, P_GATE_STEP, P_JUMP, P_LAMBDA0,
     P_LAMBDA_BAR, P_LAMBDA_LOW, P_LAMBDA_OE, P_LAMBDA_RATE, P_LAMBDA_TRACK, P_LEAD, P_QGAIN,
-    P_RESTART_THR, P_SET_AMAX, P_SET_AMIN, P_SET_DA, P_SET_RS, P_SET_SLACK, P_SET_SMAX, P_SET_TOL, P_SWITCH_THR, P_THR_OFF, P_THR_ON, P_VEL_OFF, P_VEL_ON, P_X_HI, P_X_LO, P_X_TOL,
+    P_RESTART_THR, P_SET_AMAX, P_SET_AMIN, P_SET_DA, P_SET_RS, P_SET_SLACK, P_SET_SMAX, P_SET_TOL, P_PSD_SMAX, P_PSD_MARGIN, P_ALPHA_SCALE, P_SWITCH_THR, P_THR_OFF, P_THR_ON, P_VEL_OFF, P_VEL_ON, P_X_HI, P_X_LO, P_X_TOL,
     PAAS, PI_ADAPT, PI_ATAB, PI_DESIGN, PI_DETECT, PI_GATE_DELAY, PI_HOLDOFF, PI_LOG_INTERVAL, PI_M,
     PI_N, PI_NBLK, PI_NLOG, PI_OFF_HOLD, PI_PAA, PI_PERSIST, PI_Q0, PI_Q_UPDATE, PI_RLS_MAX,
-    PI_RLS_MIN, PI_SET, PI_TRACK_OFF, PI_TRACK_ON, PI_WARM, S_A_PREV, S_ALPHA_PAA, S_EE, S_EE_SLOW, S_EW,
+    PI_RLS_MIN, PI_SET, PI_PSD, PI_TRACK_OFF, PI_TRACK_ON, PI_WARM, S_A_PREV, S_ALPHA_PAA, S_EE, S_EE_SLOW, S_EW,
     S_EW2, S_FLOOR, S_GATE, S_LAMBDA, S_UMAX, SI_DET, SI_K, SI_N_DETECT, SI_N_PROJ, SI_N_RESTART,
     SI_N_SWITCH, SI_N_TRACK, SI_OFF_CNT, SI_PERSIST_CNT, SI_Q_CNT, SI_STAGE, SI_T_DET, SI_T_STAGE,
     SI_TRACK, SI_TRACK_CNT, STAGE_NAMES, STATE_FIELDS, delay_rows, make_state, with_delay,
@@ -427,7 +428,8 @@ def update_q(st, k):
     if PI[PI_ATAB] > 0:
         for i in range(n):
             fq = st.f_hz[i] + P[P_LEAD] * st.drift_hz_s[i] if lead else st.f_hz[i]
-            st.alpha_q[i] = alpha_lookup(st.alpha_tab, P[P_ATAB_F0], P[P_ATAB_DF], fq, PI[PI_ATAB])
+            st.alpha_q[i] = P[P_ALPHA_SCALE] * alpha_lookup(st.alpha_tab, P[P_ATAB_F0], P[P_ATAB_DF], fq,
+                                                            PI[PI_ATAB])
     if lead:
         w_per_hz = 2.0 * math.pi / P[P_FS]
         for i in range(n):
@@ -436,7 +438,7 @@ def update_q(st, k):
     if PI[PI_SET] > 0:
         if SI[SI_STAGE] != STAGE_OE:        # estimates not settled: narrowest notches
             for i in range(n):
-                st.set_target[i] = P[P_SET_AMAX]
+                st.set_target[i] = P[P_SET_AMAX] * P[P_ALPHA_SCALE]
                 st.set_f[i] = -1.0          # chosen again once in the OE stage
         else:
             moved = False
@@ -448,7 +450,12 @@ def update_q(st, k):
             if moved:
                 for i in range(n):
                     st.set_f[i] = st.set_f[n + i]
-                set_alphas(st, xq, n, st.set_target)
+                if PI[PI_PSD] > 0:
+                    psd_alphas(st, xq, n, st.set_target)
+                else:
+                    set_alphas(st, xq, n, st.set_target)
+                for i in range(n):
+                    st.set_target[i] *= P[P_ALPHA_SCALE]
         for i in range(n):                  # at most one step per Q update
             if k == 0:
                 st.alpha_q[i] = st.set_target[i]
@@ -458,6 +465,24 @@ def update_q(st, k):
                 st.alpha_q[i] = max(st.set_target[i], st.alpha_q[i] - P[P_SET_DA])
     q_coefficients(xq, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], st.apoly,
                    st.qnum, st.qden, st.q_work, per_tone, st.alpha_q, st.aq_poly)
+
+
+@numba.njit(cache=True, _nrt=False)
+def q_response(st, n, zi, iir, nblk, width):
+    """Frequency response at ``z^-1 = zi`` of the Q cascade in ``qnum``/``qden``."""
+    h = 1.0 + 0.0j
+    for b in range(nblk):
+        acc = 0.0 + 0.0j
+        for j in range(width - 1, -1, -1):
+            acc = acc * zi + st.qnum[b, j]
+        h *= acc
+    if iir:
+        den = 1.0 + 0.0j
+        for i in range(n):
+            den *= 1.0 + st.qden[i, 0] * zi + st.qden[i, 1] * zi * zi
+        for b in range(nblk):
+            h /= den
+    return h
 
 
 @numba.njit(cache=True, _nrt=False)
@@ -471,19 +496,7 @@ def set_peaks(st, n):
     nblk, width = st.qnum.shape[0], st.qnum.shape[1]
     rs, g_rs, sp, g_s = 0.0, 0, 0.0, 0
     for g in range(PI[PI_SET]):
-        zi = R[1, g]
-        h = 1.0 + 0.0j
-        for b in range(nblk):
-            acc = 0.0 + 0.0j
-            for j in range(width - 1, -1, -1):
-                acc = acc * zi + st.qnum[b, j]
-            h *= acc
-        if iir:
-            den = 1.0 + 0.0j
-            for i in range(n):
-                den *= 1.0 + st.qden[i, 0] * zi + st.qden[i, 1] * zi * zi
-            for b in range(nblk):
-                h /= den
+        h = q_response(st, n, R[1, g], iir, nblk, width)
         qd = h * R[3, g]
         v = abs(qd / R[4, g])
         if v > rs:
@@ -547,6 +560,109 @@ def set_alphas(st, xq, n, aq):
         aq[pick] = min(P[P_SET_AMAX], aq[pick] + P[P_SET_DA])
         if P[P_SET_AMAX] - aq[pick] < 1e-12:
             aq[pick] = P[P_SET_AMAX]
+
+
+@numba.njit(cache=True, _nrt=False)
+def _psd_average(R, c, h, n_grid):
+    """Window average of ``|S|^2`` (row 6 of ``set_resp``) centred on grid point ``c``: the
+    weights are row 5's first ``2 h + 1`` entries; past 0 and pi the grid is reflected
+    (``|S|`` is even in ``w``)."""
+    last = n_grid - 1
+    acc = 0.0
+    for d in range(-h, h + 1):
+        g = c + d
+        if g < 0:
+            g = -g
+        elif g > last:
+            g = 2 * last - g
+        acc += R[5, d + h].real * R[6, g].real
+    return acc
+
+
+@numba.njit(cache=True, _nrt=False)
+def psd_eval(st, xq, n, aq):
+    """Alpha rule "psd": the Q of tones ``xq`` with dampings ``aq`` against the nominal loop.
+
+    On the grid of ``set_resp`` (``0 <= w <= pi``): ``|S|^2``, ``S = (1 - z^-m Q) / (1 + G C +
+    Q Delta)`` (eq. 2 with the inverse's mismatch ``Delta``), averaged over the PSD window
+    (:func:`_psd_average`), and ``L = 1 + Q Delta / (1 + G C)``. ``Q``, ``Delta`` and
+    ``1 + G C`` are stable, so the loop of Fig. 2 is stable exactly when ``L`` does not
+    encircle 0 (Nyquist; Theorem 1's ``|Q Delta / (1 + G C)| < 1`` is the sufficient form).
+    Returns ``(peak, margin, turns)``: the largest window-averaged ``|S|^2``, ``min |L|``,
+    and the half-circle phase change of ``L`` over pi (0 when stable). The averaged
+    ``|S|^2`` at each tone goes to ``set_resp[5, 2 h + 1 + i]``.
+    """
+    PI, R = st.PI, st.set_resp
+    _set_q(st, xq, n, aq)
+    iir = PI[PI_DESIGN] != DESIGN_FIR
+    nblk, width = st.qnum.shape[0], st.qnum.shape[1]
+    n_grid, h = PI[PI_SET], PI[PI_PSD]
+    margin, turn, prev = 1e300, 0.0, 1.0 + 0.0j
+    for g in range(n_grid):
+        hq = q_response(st, n, R[1, g], iir, nblk, width)
+        qd = hq * R[3, g]
+        lg = 1.0 + qd / R[4, g]
+        a = abs(lg)
+        if a < margin:
+            margin = a
+        if g > 0:
+            turn += cmath.phase(lg / prev)
+        prev = lg
+        sv = (1.0 - R[2, g] * hq) / (R[4, g] + qd)
+        R[6, g] = sv.real * sv.real + sv.imag * sv.imag
+    peak = 0.0
+    for c in range(n_grid):
+        v = _psd_average(R, c, h, n_grid)
+        if v > peak:
+            peak = v
+    dw = math.pi / (n_grid - 1)
+    for i in range(n):
+        c = int(round(math.acos(min(1.0, max(-1.0, 0.5 * xq[i]))) / dw))
+        R[5, 2 * h + 1 + i] = _psd_average(R, c, h, n_grid)
+    return peak, margin, turn / math.pi
+
+
+@numba.njit(cache=True, _nrt=False)
+def psd_alphas(st, xq, n, aq):
+    """Alpha rule "psd": per-tone dampings ``aq`` (out) for the whole tone set ``xq``.
+
+    Starts from the narrowest notches (every ``aq_i = alpha``) and widens, one step of
+    ``alpha_set_step`` at a time, the notch of the tone whose PSD bin keeps the most noise
+    (largest window-averaged ``|S|^2`` at the tone, :func:`psd_eval`), down to
+    ``alpha_set_min``; a step is kept only while the loop stays stable (no encirclement),
+    ``min |1 + Q Delta / (1 + G C)|`` stays at or above ``alpha_psd_margin`` and the
+    window-averaged ``|S|^2`` stays under ``10^(alpha_psd_db / 10)`` everywhere; a tone
+    whose step is refused keeps its damping. Bounds already broken by the narrowest notches
+    become their values there (wider notches may not make them worse). The result
+    maximises the least in-bin attenuation of the tones greedily: each notch is as wide as
+    the bounds allow given the others.
+    """
+    P, PI, R = st.P, st.PI, st.set_resp
+    h = PI[PI_PSD]
+    for i in range(n):
+        aq[i] = P[P_SET_AMAX]
+    peak0, marg0, turn0 = psd_eval(st, xq, n, aq)
+    s_b = max(P[P_PSD_SMAX], peak0)
+    m_b = min(P[P_PSD_MARGIN], marg0)
+    frozen = 0
+    full = (1 << n) - 1
+    steps = int(math.ceil((P[P_SET_AMAX] - P[P_SET_AMIN]) / P[P_SET_DA])) + 1
+    for _ in range(n * (steps + 1)):
+        if frozen == full:
+            return
+        pick, worst = -1, -1.0
+        for i in range(n):
+            if (frozen >> i) & 1 == 0 and R[5, 2 * h + 1 + i].real > worst:
+                pick, worst = i, R[5, 2 * h + 1 + i].real
+        if aq[pick] - P[P_SET_DA] < P[P_SET_AMIN] - 1e-12:
+            frozen |= 1 << pick
+            continue
+        aq[pick] -= P[P_SET_DA]
+        peak, marg, turn = psd_eval(st, xq, n, aq)
+        if peak > s_b or marg < m_b or abs(turn - turn0) > 0.5:
+            aq[pick] += P[P_SET_DA]
+            frozen |= 1 << pick
+            psd_eval(st, xq, n, aq)          # the tones' averages of the kept dampings
 
 
 # ----------------------------------------------------------------------------------------------

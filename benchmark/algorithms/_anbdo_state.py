@@ -64,7 +64,10 @@ P_SET_AMAX = 40        # ... the narrowest (largest alpha)
 P_SET_DA = 41          # ... alpha step of the search
 P_SET_TOL = 42         # ... recomputed when a tone moved more than this (Hz)
 P_SET_SLACK = 43       # ... where the narrowest notches exceed a bound, wider ones may raise it this much (x)
-NP_FLOAT = 44
+P_PSD_SMAX = 44        # alpha rule "psd": bound on the window-averaged |S|^2 (linear power) ...
+P_PSD_MARGIN = 45      # ... and on min |1 + Q Delta / (1 + G C)| (distance to instability)
+P_ALPHA_SCALE = 46     # every damping Q is built with is this times the one chosen (margin runs; 1: off)
+NP_FLOAT = 47
 
 # indices of the int parameter array PI
 PI_N = 0               # number of tones
@@ -89,7 +92,8 @@ PI_PERSIST = 18        # OE: restart when E[e^2]/E[w^2] > restart_thr this long 
 PI_ATAB = 19           # entries of the per-tone alpha table alpha_Q(f) (0: one shared alpha)
 PI_LOG_INTERVAL = 20   # samples between two log rows
 PI_SET = 21            # alpha rule "set": grid points of set_resp (0: off)
-NP_INT = 22
+PI_PSD = 22            # alpha rule "psd": half-width of the averaging window in grid points (0: rule off)
+NP_INT = 23
 
 # indices of the float scalar state S
 S_EW = 0               # fast energy of w (detection)
@@ -218,8 +222,11 @@ def make_state(*, P, PI, g_sos, m_sos, dm_sos, bp_sos, theta0, ta_sos=None, atab
     atab : numpy.ndarray, optional
         Per-tone alpha table (``PI[PI_ATAB]`` entries); ``None`` for one shared alpha.
     set_resp : numpy.ndarray, optional
-        Alpha rule "set": complex rows ``w``, ``z^-1``, ``z^-m``, ``Delta``, ``1 + G C`` on
-        ``PI[PI_SET]`` grid points; ``None`` when the rule is off.
+        Alpha rules "set" and "psd": complex rows ``w``, ``z^-1``, ``z^-m``, ``Delta``,
+        ``1 + G C`` on ``PI[PI_SET]`` grid points; ``None`` when the rule is off. Rule "psd"
+        adds row 5 (the averaging window's weights in its first ``2 PI[PI_PSD] + 1``
+        entries, then scratch for the tones' averaged ``|S|^2``) and row 6 (scratch: ``|S|^2``
+        on the grid).
 
     Returns
     -------

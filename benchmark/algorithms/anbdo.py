@@ -162,6 +162,31 @@ def set_rule_grid(nominal: DiscreteTF, controller: DiscreteTF, m_sos: np.ndarray
     return np.ascontiguousarray(np.stack([w + 0j, zi, zi ** m, delta, base]))
 
 
+def psd_rule_grid(nominal: DiscreteTF, controller: DiscreteTF, m_sos: np.ndarray, m_delay: int, m: int,
+                  n_psd: int, n_tones: int) -> tuple[np.ndarray, int]:
+    """The grid of the alpha rule "psd" (build time) and the half-width of its window.
+
+    ``4 n_psd + 1`` points ``w = 0 .. pi`` (four per PSD bin of a Hann window of ``n_psd``
+    samples) with rows ``w``, ``z^-1``, ``z^-m``, ``Delta``, ``1 + G C`` (as
+    :func:`set_rule_grid`), row 5 the weights ``|W(d dw)|^2`` of the window's spectrum over its
+    main lobe (``d = -8 .. 8``: +-2 bins, normalised to sum 1) followed by scratch for the
+    ``n_tones`` tones, row 6 scratch.
+    """
+    n_w = 4 * int(n_psd) + 1
+    w = np.linspace(0.0, np.pi, n_w)
+    zi, delta, base = _loop_responses(_key(nominal.b), _key(nominal.a), _key(m_sos), int(m_delay),
+                                      _key(controller.b), _key(controller.a), int(m), w)
+    half = 8
+    dw = w[1] - w[0]
+    han = np.hanning(int(n_psd))
+    kern = np.abs(np.exp(-1j * np.outer(np.arange(-half, half + 1) * dw, np.arange(int(n_psd)))) @ han) ** 2
+    row5 = np.zeros(n_w)
+    row5[:2 * half + 1] = kern / kern.sum()
+    if 2 * half + 1 + n_tones > n_w:
+        raise ConfigError("algorithm anbdo", "alpha_psd_n", f"a window of at least {n_tones} samples")
+    return np.ascontiguousarray(np.stack([w + 0j, zi, zi ** m, delta, base, row5 + 0j, np.zeros(n_w) + 0j])), half
+
+
 @functools.lru_cache(maxsize=64)
 def _alpha_table_cached(gb, ga, fs, msos, m_delay, cb, ca, m, nq0, design, alpha_min, alpha_max,
                         s_max_db, f_lo, f_hi, df, n_w):
@@ -278,6 +303,14 @@ class ANBDOBase(KernelAlgorithm):
         "alpha_set_s_max_db": 6.0,
         "alpha_set_tol_hz": 0.1,
         "alpha_set_slack_db": 0.0,  # where every notch at alpha already exceeds a bound: rise allowed
+        # alpha rule "psd": the same search (alpha_set_min, alpha_set_step, alpha_set_tol_hz, at
+        # most alpha) from the narrowest notches, widening the tone with the least in-bin
+        # attenuation while the loop stays stable with min |1 + Q Delta/(1 + G C)| >=
+        # alpha_psd_margin and |S|^2 averaged over a Hann(alpha_psd_n) PSD window <= alpha_psd_db
+        "alpha_psd_db": 5.0,
+        "alpha_psd_margin": 0.3,
+        "alpha_psd_n": 512,
+        "alpha_scale": 1.0,        # every damping Q is built with times this (margin runs)
         "q0_blocks": 1,            # Q0 blocks (multi-Q)
         "q_gain": 1.0,             # static gain ahead of Q
         "q_update": 1,             # recompute Q every q_update samples
@@ -352,8 +385,10 @@ class ANBDOBase(KernelAlgorithm):
         "alpha_table_df_hz": Param("per-tone table: frequency step (a table of about 140 rows over the "
                                    "projection band by default)", "Hz", 0.05, None,
                                    zero_means="the projection band's width / 140"),
-        "alpha_rule": Param("per-tone damping: 'table' (shared alpha or the one-tone table) or 'set' "
-                            "(chosen for the whole tone set)", choices=("table", "set")),
+        "alpha_rule": Param("per-tone damping: 'table' (shared alpha or the one-tone table), 'set' "
+                            "(chosen for the whole tone set against Theorem 1) or 'psd' (for the whole "
+                            "set, against the window-averaged |S| and the Nyquist margin)",
+                            choices=("table", "set", "psd")),
         "alpha_set_min": Param("alpha rule 'set': widest notch tried", "", 0.0, 1.0, open_low=True,
                                open_high=True),
         "alpha_set_step": Param("alpha rule 'set': alpha step of the search", "", 0.0, 0.1, open_low=True),
@@ -365,6 +400,14 @@ class ANBDOBase(KernelAlgorithm):
                                     "how much wider ones may raise that peak", "dB", 0.0, 20.0),
         "alpha_set_tol_hz": Param("alpha rule 'set': recomputed when a tone moved more than this", "Hz",
                                   0.0, None),
+        "alpha_psd_db": Param("alpha rule 'psd': largest nominal |S|^2 averaged over the PSD window", "dB",
+                              0.0, 20.0, open_low=True),
+        "alpha_psd_margin": Param("alpha rule 'psd': least distance min |1 + Q Delta / (1 + G C)| of the "
+                                  "nominal loop to instability", "", 0.0, 1.0),
+        "alpha_psd_n": Param("alpha rule 'psd': length of the Hann window |S|^2 is averaged over (the "
+                             "PSD resolution fs / n)", "samples", 16, 65536),
+        "alpha_scale": Param("every damping Q is built with is this times the one chosen (robustness "
+                             "of a choice; 1: as chosen)", "", 0.9, 1.1),
         "q0_blocks": Param("Q0 blocks cascaded after Q1^m (multi-Q only)", "", 0, 4),
         "q_gain": Param("static gain ahead of Q", "", 0.0, 1e9, open_low=True),
         "q_update": Param("recompute Q every q_update samples", "samples", 1, 1000),
@@ -587,7 +630,6 @@ class ANBDOBase(KernelAlgorithm):
             return 1.0 - math.exp(-1.0 / (p[tau_key] * fs))
 
         P = np.zeros(K.NP_FLOAT)
-        P[K.P_ALPHA_Q] = p["alpha"]
         P[K.P_QGAIN] = p["q_gain"]
         P[K.P_X_LO] = 2.0 * math.cos(2.0 * math.pi * p["band_hi_hz"] / fs)
         P[K.P_X_HI] = 2.0 * math.cos(2.0 * math.pi * p["band_lo_hz"] / fs)
@@ -658,13 +700,20 @@ class ANBDOBase(KernelAlgorithm):
             PI[K.PI_ATAB] = atab.size
             self.alpha_table = (f0 + df * np.arange(atab.size), atab.copy())
         set_resp = None
-        if p["alpha_rule"] == "set":
+        P[K.P_ALPHA_SCALE] = p["alpha_scale"]
+        P[K.P_ALPHA_Q] = p["alpha"] * p["alpha_scale"]
+        if p["alpha_rule"] in ("set", "psd"):
             if self.design == "fir":
                 raise ConfigError(f"algorithm {self.name}", "alpha_rule", "'table' (the FIR Q has no damping)")
             if not float(p["alpha_set_min"]) <= float(p["alpha"]):
                 raise ConfigError(f"algorithm {self.name}", "alpha_set_min",
                                   f"alpha_set_min <= alpha, got {p['alpha_set_min']} > {p['alpha']}")
-            set_resp = set_rule_grid(nom, ctrl, m_sos_raw, m_delay, m)
+            if p["alpha_rule"] == "psd":
+                set_resp, PI[K.PI_PSD] = psd_rule_grid(nom, ctrl, m_sos_raw, m_delay, m, int(p["alpha_psd_n"]), n)
+                P[K.P_PSD_SMAX] = 10.0 ** (p["alpha_psd_db"] / 10.0)
+                P[K.P_PSD_MARGIN] = p["alpha_psd_margin"]
+            else:
+                set_resp = set_rule_grid(nom, ctrl, m_sos_raw, m_delay, m)
             PI[K.PI_SET] = set_resp.shape[1]
             PI[K.PI_ATAB] = 0
             atab = None
