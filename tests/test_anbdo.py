@@ -702,23 +702,24 @@ def test_psd_rule_alphas_on_the_gipsa_model(tones, expected):
 
 
 def test_psd_rule_margin_binds():
-    """A mismatch Delta = -0.8 over 92-100 Hz and a loose |S| bound (20 dB): min |1 + Q Delta/(1 + G C)|
-    is what binds (alpha_psd_margin = 0.2; the narrowest notches give 0.267). The 96 Hz tone
-    widens to alpha_set_min (which moves the mismatch band off its largest |Q|); the 60 Hz tone
-    stopped at 0.9475 when a step crossed the margin while the 96 Hz notch was still narrower
-    (a refused tone is not tried again: the search is greedy)."""
+    """A mismatch Delta = 0.5j over 52-68 Hz and a loose |S| bound (20 dB): with
+    alpha_psd_margin = 0.5 above the narrowest notches' min |1 + Q Delta/(1 + G C)| (0.4923),
+    that value is the bound. The 60 Hz notch inside the mismatch band widens to alpha_set_min
+    (which raises the margin), the 85 Hz one stops at 0.9425, where one step more would take
+    the margin under the bound; the loop does not encircle 0."""
     st, fs = _psd_state(2, synthetic_plant(), inverse="ls", alpha=0.96, alpha_set_min=0.9, alpha_psd_db=20.0,
-                        alpha_psd_margin=0.2)
+                        alpha_psd_margin=0.5)
     f = st.set_resp[0].real * fs / (2 * np.pi)
-    st.set_resp[3] = np.where((f > 92.0) & (f < 100.0), -0.8, 0.0)
-    x = _x((60.0, 96.0))
+    st.set_resp[3] = np.where((f > 52.0) & (f < 68.0), 0.5j, 0.0)
+    x = _x((60.0, 85.0))
     _, m0, _, _ = _psd_reference(st, x, np.array([0.96, 0.96]), fs)
-    assert m0 == pytest.approx(0.267, abs=5e-4)
+    assert m0 == pytest.approx(0.4923, abs=1e-4)
     aq = np.zeros(2)
     K.psd_alphas(st, x, 2, aq)
-    np.testing.assert_allclose(aq, [0.9475, 0.9], atol=1e-12)
+    np.testing.assert_allclose(aq, [0.9, 0.9425], atol=1e-12)
     _, marg, turns, _ = _psd_reference(st, x, aq, fs)
-    assert marg >= 0.2 and abs(turns) < 0.5
+    _, m_w, _, _ = _psd_reference(st, x, aq - [0.0, 0.0025], fs)
+    assert marg >= m0 > m_w and abs(turns) < 0.5
 
 
 def test_alpha_scale_scales_the_shared_damping():

@@ -59,7 +59,7 @@ from ._anbdo_state import (  # noqa: F401  (re-exported: the kernel's state and 
     PI_RLS_MIN, PI_SET, PI_PSD, PI_TRACK_OFF, PI_TRACK_ON, PI_WARM, S_A_PREV, S_ALPHA_PAA, S_EE, S_EE_SLOW, S_EW,
     S_EW2, S_FLOOR, S_GATE, S_LAMBDA, S_UMAX, SI_DET, SI_K, SI_N_DETECT, SI_N_PROJ, SI_N_RESTART,
     SI_N_SWITCH, SI_N_TRACK, SI_OFF_CNT, SI_PERSIST_CNT, SI_Q_CNT, SI_STAGE, SI_T_DET, SI_T_STAGE,
-    SI_TRACK, SI_TRACK_CNT, STAGE_NAMES, STATE_FIELDS, delay_rows, make_state, with_delay,
+    SI_TRACK, SI_TRACK_CNT, SI_N_ALPHA, STAGE_NAMES, STATE_FIELDS, delay_rows, make_state, with_delay,
 )
 from ._anbdo_tones import project, roots_x, theta_from_x  # noqa: F401
 
@@ -442,14 +442,18 @@ def update_q(st, k):
                 st.set_f[i] = -1.0          # chosen again once in the OE stage
         else:
             moved = False
+            settled = True                  # chosen only for settled estimates (rule iii's off test)
             for i in range(n):
                 fq = st.f_hz[i] + P[P_LEAD] * st.drift_hz_s[i] if lead else st.f_hz[i]
                 st.set_f[n + i] = fq
                 if abs(fq - st.set_f[i]) > P[P_SET_TOL]:
                     moved = True
-            if moved:
+                if abs(st.drift_slow_hz_s[i]) >= P[P_VEL_OFF]:
+                    settled = False
+            if moved and settled:
                 for i in range(n):
                     st.set_f[i] = st.set_f[n + i]
+                SI[SI_N_ALPHA] += 1
                 if PI[PI_PSD] > 0:
                     psd_alphas(st, xq, n, st.set_target)
                 else:
@@ -633,9 +637,10 @@ def psd_alphas(st, xq, n, aq):
     ``min |1 + Q Delta / (1 + G C)|`` stays at or above ``alpha_psd_margin`` and the
     window-averaged ``|S|^2`` stays under ``10^(alpha_psd_db / 10)`` everywhere; a tone
     whose step is refused keeps its damping. Bounds already broken by the narrowest notches
-    become their values there (wider notches may not make them worse). The result
-    maximises the least in-bin attenuation of the tones greedily: each notch is as wide as
-    the bounds allow given the others.
+    become their values there (wider notches may not make them worse). A refused tone is
+    tried again after another tone's step was kept, so at the end one step wider on any tone
+    not at ``alpha_set_min`` breaks a bound: each notch is as wide as the bounds allow given
+    the others, the least-attenuated tones widened first.
     """
     P, PI, R = st.P, st.PI, st.set_resp
     h = PI[PI_PSD]
@@ -644,25 +649,27 @@ def psd_alphas(st, xq, n, aq):
     peak0, marg0, turn0 = psd_eval(st, xq, n, aq)
     s_b = max(P[P_PSD_SMAX], peak0)
     m_b = min(P[P_PSD_MARGIN], marg0)
-    frozen = 0
+    at_min, refused = 0, 0            # bit i: tone i at alpha_set_min / its last step refused
     full = (1 << n) - 1
     steps = int(math.ceil((P[P_SET_AMAX] - P[P_SET_AMIN]) / P[P_SET_DA])) + 1
-    for _ in range(n * (steps + 1)):
-        if frozen == full:
+    for _ in range((n + 1) * n * (steps + 1)):
+        if at_min | refused == full:
             return
         pick, worst = -1, -1.0
         for i in range(n):
-            if (frozen >> i) & 1 == 0 and R[5, 2 * h + 1 + i].real > worst:
+            if ((at_min | refused) >> i) & 1 == 0 and R[5, 2 * h + 1 + i].real > worst:
                 pick, worst = i, R[5, 2 * h + 1 + i].real
         if aq[pick] - P[P_SET_DA] < P[P_SET_AMIN] - 1e-12:
-            frozen |= 1 << pick
+            at_min |= 1 << pick
             continue
         aq[pick] -= P[P_SET_DA]
         peak, marg, turn = psd_eval(st, xq, n, aq)
         if peak > s_b or marg < m_b or abs(turn - turn0) > 0.5:
             aq[pick] += P[P_SET_DA]
-            frozen |= 1 << pick
+            refused |= 1 << pick
             psd_eval(st, xq, n, aq)          # the tones' averages of the kept dampings
+        else:
+            refused = 0                      # the others may widen again next to the new notch
 
 
 # ----------------------------------------------------------------------------------------------

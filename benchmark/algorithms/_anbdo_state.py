@@ -124,7 +124,8 @@ SI_TRACK = 11          # 1 while the tones are tracked (rule iii)
 SI_TRACK_CNT = 12      # samples the tracking on/off condition has held
 SI_PERSIST_CNT = 13    # samples the OE error ratio has stayed above restart_thr
 SI_N_TRACK = 14        # number of tracking episodes
-NS_INT = 15
+SI_N_ALPHA = 15        # alpha rules 'set' / 'psd': number of times the dampings were chosen
+NS_INT = 16
 
 DESIGNS = dict(DESIGN_CODES)
 PAAS = {"rls": 0, "oe": 1, "two-stage": 2}

@@ -758,6 +758,7 @@ class ANBDOBase(KernelAlgorithm):
             "n_restarts": float(st.SI[K.SI_N_RESTART]),
             "n_projections": float(st.SI[K.SI_N_PROJ]),
             "n_tracking": float(st.SI[K.SI_N_TRACK]),
+            "n_alpha_choices": float(st.SI[K.SI_N_ALPHA]),  # alpha rules 'set' / 'psd'
             "max_abs_a": float(st.S[K.S_UMAX]),
         }
 
