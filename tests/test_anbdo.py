@@ -734,3 +734,17 @@ def test_alpha_scale_scales_the_shared_damping():
     c = simulate(plant, make_algorithm("anbdo-multiq", alpha=0.96, **common), y_ext)
     np.testing.assert_allclose(a.y, b.y, rtol=1e-9, atol=1e-15)
     assert np.max(np.abs(a.y - c.y)) > 1e-9
+
+
+def test_level_suites_select_the_psd_rule_for_multiq_only():
+    """The level suites run anbdo-multiq with alpha_rule = "psd" (scoped to that algorithm: the
+    direct-Q observer and the algorithm's own default keep the table rule)."""
+    from benchmark.runner import AlgorithmChoice, effective_params
+
+    for level in ("level1", "level2", "level3"):
+        suite = load_suite(level)
+        assert effective_params(suite, AlgorithmChoice("anbdo-multiq"))["alpha_rule"] == "psd"
+        assert "alpha_rule" not in effective_params(suite, AlgorithmChoice("anbdo-directq"))
+        assert effective_params(suite, AlgorithmChoice("anbdo-multiq", {"alpha_rule": "table"}))["alpha_rule"] == "table"
+    assert make_algorithm("anbdo-multiq").params["alpha_rule"] == "table"
+    assert "alpha_rule" not in effective_params(load_suite("wafer"), AlgorithmChoice("anbdo-multiq"))

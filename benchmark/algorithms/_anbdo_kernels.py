@@ -442,13 +442,13 @@ def update_q(st, k):
                 st.set_f[i] = -1.0          # chosen again once in the OE stage
         else:
             moved = False
-            settled = True                  # chosen only for settled estimates (rule iii's off test)
+            settled = True                  # "psd": chosen only for settled estimates (rule iii's off test)
             for i in range(n):
                 fq = st.f_hz[i] + P[P_LEAD] * st.drift_hz_s[i] if lead else st.f_hz[i]
                 st.set_f[n + i] = fq
                 if abs(fq - st.set_f[i]) > P[P_SET_TOL]:
                     moved = True
-                if abs(st.drift_slow_hz_s[i]) >= P[P_VEL_OFF]:
+                if PI[PI_PSD] > 0 and abs(st.drift_slow_hz_s[i]) >= P[P_VEL_OFF]:
                     settled = False
             if moved and settled:
                 for i in range(n):
