@@ -645,8 +645,9 @@ def _psd_state(n, plant=None, **params):
     return algo._state, plant.fs
 
 
-def _psd_reference(st, x, aq, fs):
-    """Window-averaged |S|^2 (peak, at the tones), min |L| and the winding of L, in numpy."""
+def _psd_reference(st, x, aq, fs, unc=0.0):
+    """Window-averaged |S|^2 (peak, at the tones), the margin min(|L| - unc |Q M G / (1 + G C)|)
+    and the winding of L, in numpy."""
     from benchmark.algorithms.anbdo import psd_rule_grid  # noqa: F401  (the grid the state holds)
     from benchmark.qfilter import q_cascade_response
 
@@ -664,30 +665,33 @@ def _psd_reference(st, x, aq, fs):
     lg = 1.0 + q * R[3] / R[4]
     turns = np.sum(np.angle(lg[1:] / lg[:-1])) / np.pi
     at = np.rint(np.arccos(x / 2.0) / (w[1] - w[0])).astype(int)
-    return avg.max(), np.abs(lg).min(), turns, avg[at]
+    margin = np.min(np.abs(lg) - unc * np.abs(q * (R[3] + R[2]) / R[4]))
+    return avg.max(), margin, turns, avg[at]
 
 
-@pytest.mark.parametrize("tones, expected", [
-    ((90.0,), [0.885]), ((95.0,), [0.93]), ((55.0,), [0.88]),
-    ((60.0, 80.0), [0.935, 0.93]), ((70.0, 90.0), [0.9525, 0.9525]), ((75.0, 95.0), [0.96, 0.96]),
-    ((55.0, 70.0, 85.0), [0.965, 0.965, 0.9625])])
-def test_psd_rule_alphas_on_the_gipsa_model(tones, expected):
+@pytest.mark.parametrize("tones, expected, unc", [
+    ((90.0,), [0.885], 0.0), ((95.0,), [0.93], 0.0), ((55.0,), [0.88], 0.0),
+    ((60.0, 80.0), [0.935, 0.93], 0.0), ((70.0, 90.0), [0.9525, 0.9525], 0.0), ((75.0, 95.0), [0.96, 0.96], 0.0),
+    ((55.0, 70.0, 85.0), [0.965, 0.965, 0.9625], 0.0),
+    ((85.0,), [0.895], 0.6), ((90.0,), [0.9175], 0.6), ((70.0, 90.0), [0.9575, 0.955], 0.6)])
+def test_psd_rule_alphas_on_the_gipsa_model(tones, expected, unc):
     """The dampings the rule picks for tone sets on the project's GIPSA model (defaults: 5 dB,
     margin 0.3, widest 0.88, alpha 0.93 / 0.96 / 0.97 for 1 / 2 / 3 tones): wide in mid-band,
     narrower next to the 98.5 Hz anti-resonance, 95 Hz at its narrowest. The chosen Q meets
     the bounds (the 5 dB one raised to the narrowest notches' own peak where those exceed
     it), the kernel's peaks equal an independent numpy evaluation, and one step wider on any
-    tone not at alpha_set_min breaks a bound."""
+    tone not at alpha_set_min breaks a bound. With alpha_psd_unc = 0.6 (the margin kept for
+    every true G within +-60 % of the model) the notches next to the anti-resonance are narrower."""
     n = len(tones)
-    st, fs = _psd_state(n)
+    st, fs = _psd_state(n, alpha_psd_unc=unc)
     x = np.sort(2.0 * np.cos(2.0 * np.pi * np.asarray(tones) / fs))[::-1].copy()
     aq = np.zeros(n)
     K.psd_alphas(st, x, n, aq)
     np.testing.assert_allclose(aq, expected, atol=1e-12)
     alpha = st.P[K.P_SET_AMAX]
-    peak0, marg0, _, _ = _psd_reference(st, x, np.full(n, alpha), fs)
+    peak0, marg0, _, _ = _psd_reference(st, x, np.full(n, alpha), fs, unc)
     s_b, m_b = max(10 ** 0.5, peak0), min(0.3, marg0)
-    peak, marg, turns, at = _psd_reference(st, x, aq, fs)
+    peak, marg, turns, at = _psd_reference(st, x, aq, fs, unc)
     kp, km, kt = K.psd_eval(st, x, n, aq)
     assert kp == pytest.approx(peak, rel=1e-9) and km == pytest.approx(marg, rel=1e-9)
     assert kt == pytest.approx(turns, abs=1e-9) and abs(turns) < 0.5
@@ -697,7 +701,7 @@ def test_psd_rule_alphas_on_the_gipsa_model(tones, expected):
         if aq[i] > 0.88 + 1e-9:
             wider = aq.copy()
             wider[i] -= 0.0025
-            p_w, m_w, t_w, _ = _psd_reference(st, x, wider, fs)
+            p_w, m_w, t_w, _ = _psd_reference(st, x, wider, fs, unc)
             assert p_w > s_b or m_w < m_b or abs(t_w) > 0.5
 
 

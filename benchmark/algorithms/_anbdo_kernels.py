@@ -53,7 +53,7 @@ from ._anbdo_state import (  # noqa: F401  (re-exported: the kernel's state and 
     P_ALPHA_Q, P_ALPHA_RATE, P_ATAB_DF, P_ATAB_F0, P_C_COMP, P_C_ERR, P_C_FAST, P_C_FLOOR, P_C_JREF,
     P_C_SLOW, P_C_VEL, P_C_VEL_OFF, P_F0_OE, P_F0_RLS, P_F_MAX, P_FS, P_GATE_STEP, P_JUMP, P_LAMBDA0,
     P_LAMBDA_BAR, P_LAMBDA_LOW, P_LAMBDA_OE, P_LAMBDA_RATE, P_LAMBDA_TRACK, P_LEAD, P_QGAIN,
-    P_RESTART_THR, P_SET_AMAX, P_SET_AMIN, P_SET_DA, P_SET_RS, P_SET_SLACK, P_SET_SMAX, P_SET_TOL, P_PSD_SMAX, P_PSD_MARGIN, P_ALPHA_SCALE, P_SWITCH_THR, P_THR_OFF, P_THR_ON, P_VEL_OFF, P_VEL_ON, P_X_HI, P_X_LO, P_X_TOL,
+    P_RESTART_THR, P_SET_AMAX, P_SET_AMIN, P_SET_DA, P_SET_RS, P_SET_SLACK, P_SET_SMAX, P_SET_TOL, P_PSD_SMAX, P_PSD_MARGIN, P_PSD_UNC, P_ALPHA_SCALE, P_SWITCH_THR, P_THR_OFF, P_THR_ON, P_VEL_OFF, P_VEL_ON, P_X_HI, P_X_LO, P_X_TOL,
     PAAS, PI_ADAPT, PI_ATAB, PI_DESIGN, PI_DETECT, PI_GATE_DELAY, PI_HOLDOFF, PI_LOG_INTERVAL, PI_M,
     PI_N, PI_NBLK, PI_NLOG, PI_OFF_HOLD, PI_PAA, PI_PERSIST, PI_Q0, PI_Q_UPDATE, PI_RLS_MAX,
     PI_RLS_MIN, PI_SET, PI_PSD, PI_TRACK_OFF, PI_TRACK_ON, PI_WARM, S_A_PREV, S_ALPHA_PAA, S_EE, S_EE_SLOW, S_EW,
@@ -592,21 +592,27 @@ def psd_eval(st, xq, n, aq):
     (:func:`_psd_average`), and ``L = 1 + Q Delta / (1 + G C)``. ``Q``, ``Delta`` and
     ``1 + G C`` are stable, so the loop of Fig. 2 is stable exactly when ``L`` does not
     encircle 0 (Nyquist; Theorem 1's ``|Q Delta / (1 + G C)| < 1`` is the sufficient form).
-    Returns ``(peak, margin, turns)``: the largest window-averaged ``|S|^2``, ``min |L|``,
-    and the half-circle phase change of ``L`` over pi (0 when stable). The averaged
+    Returns ``(peak, margin, turns)``: the largest window-averaged ``|S|^2``, the margin
+    ``min (|L| - u |Q M G_n / (1 + G C)|)`` with ``u = alpha_psd_unc`` (the distance to 0 left
+    by the Nyquist plot of every true ``G = G_n (1 + d)``, ``|d| <= u``: positive means robustly
+    stable against that relative uncertainty, small-gain form; ``u = 0``: ``min |L|``), and the
+    half-circle phase change of ``L`` over pi (0 when stable). The averaged
     ``|S|^2`` at each tone goes to ``set_resp[5, 2 h + 1 + i]``.
     """
-    PI, R = st.PI, st.set_resp
+    P, PI, R = st.P, st.PI, st.set_resp
     _set_q(st, xq, n, aq)
     iir = PI[PI_DESIGN] != DESIGN_FIR
     nblk, width = st.qnum.shape[0], st.qnum.shape[1]
     n_grid, h = PI[PI_SET], PI[PI_PSD]
+    unc = P[P_PSD_UNC]
     margin, turn, prev = 1e300, 0.0, 1.0 + 0.0j
     for g in range(n_grid):
         hq = q_response(st, n, R[1, g], iir, nblk, width)
         qd = hq * R[3, g]
         lg = 1.0 + qd / R[4, g]
-        a = abs(lg)
+        # distance to 0 left once the disk of a true G = G_n (1 + d), |d| <= unc, is taken off:
+        # that loop's L is lg + d Q M G_n / (1 + G C), M G_n = Delta + z^-m
+        a = abs(lg) - unc * abs(hq * (R[3, g] + R[2, g]) / R[4, g])
         if a < margin:
             margin = a
         if g > 0:

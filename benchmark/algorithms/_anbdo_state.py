@@ -67,7 +67,8 @@ P_SET_SLACK = 43       # ... where the narrowest notches exceed a bound, wider o
 P_PSD_SMAX = 44        # alpha rule "psd": bound on the window-averaged |S|^2 (linear power) ...
 P_PSD_MARGIN = 45      # ... and on min |1 + Q Delta / (1 + G C)| (distance to instability)
 P_ALPHA_SCALE = 46     # every damping Q is built with is this times the one chosen (margin runs; 1: off)
-NP_FLOAT = 47
+P_PSD_UNC = 47         # alpha rule "psd": relative uncertainty of G the margin must cover (|dG/G| <= this)
+NP_FLOAT = 48
 
 # indices of the int parameter array PI
 PI_N = 0               # number of tones

@@ -310,6 +310,7 @@ class ANBDOBase(KernelAlgorithm):
         "alpha_psd_db": 5.0,
         "alpha_psd_margin": 0.3,
         "alpha_psd_n": 512,
+        "alpha_psd_unc": 0.0,      # relative uncertainty of G the margin must hold for
         "alpha_scale": 1.0,        # every damping Q is built with times this (margin runs)
         "q0_blocks": 1,            # Q0 blocks (multi-Q)
         "q_gain": 1.0,             # static gain ahead of Q
@@ -406,6 +407,8 @@ class ANBDOBase(KernelAlgorithm):
                                   "nominal loop to instability", "", 0.0, 1.0),
         "alpha_psd_n": Param("alpha rule 'psd': length of the Hann window |S|^2 is averaged over (the "
                              "PSD resolution fs / n)", "samples", 16, 65536),
+        "alpha_psd_unc": Param("alpha rule 'psd': the margin holds for every true G = G_n (1 + d), "
+                               "|d| <= this (relative uncertainty of the model)", "", 0.0, 10.0),
         "alpha_scale": Param("every damping Q is built with is this times the one chosen (robustness "
                              "of a choice; 1: as chosen)", "", 0.9, 1.1),
         "q0_blocks": Param("Q0 blocks cascaded after Q1^m (multi-Q only)", "", 0, 4),
@@ -712,6 +715,7 @@ class ANBDOBase(KernelAlgorithm):
                 set_resp, PI[K.PI_PSD] = psd_rule_grid(nom, ctrl, m_sos_raw, m_delay, m, int(p["alpha_psd_n"]), n)
                 P[K.P_PSD_SMAX] = 10.0 ** (p["alpha_psd_db"] / 10.0)
                 P[K.P_PSD_MARGIN] = p["alpha_psd_margin"]
+                P[K.P_PSD_UNC] = p["alpha_psd_unc"]
             else:
                 set_resp = set_rule_grid(nom, ctrl, m_sos_raw, m_delay, m)
             PI[K.PI_SET] = set_resp.shape[1]
