@@ -752,3 +752,26 @@ def test_level_suites_select_the_psd_rule_for_multiq_only():
         assert effective_params(suite, AlgorithmChoice("anbdo-multiq", {"alpha_rule": "table"}))["alpha_rule"] == "table"
     assert make_algorithm("anbdo-multiq").params["alpha_rule"] == "table"
     assert "alpha_rule" not in effective_params(load_suite("wafer"), AlgorithmChoice("anbdo-multiq"))
+
+
+def test_psd_rule_nyquist_test_finds_the_95_hz_instability():
+    """(75, 95) Hz on the GIPSA model, the 75 Hz notch at 0.96: a 95 Hz notch at 0.93 (or any
+    alpha <= 0.94) makes L = 1 + Q Delta/(1 + G C) encircle 0 twice over the half circle (the
+    simulated loop diverges at 0.93 on the official model: GA -25 dB), while |S| on the unit
+    circle stays finite; at 0.945 the loop is stable with a margin of 0.04 only (the simulated MA
+    is 8.7 dB at 98.4 Hz), at 0.96 with 0.29. So the rule keeps 95 Hz at its narrowest."""
+    st, fs = _psd_state(2)
+    x = np.sort(2.0 * np.cos(2.0 * np.pi * np.array([75.0, 95.0]) / fs))[::-1].copy()
+    turns = {}
+    for a in (0.93, 0.94, 0.945, 0.96):
+        peak, marg, turns[a] = K.psd_eval(st, x, 2, np.array([0.96, a]))
+        assert np.isfinite(peak)
+        if a == 0.945:
+            assert marg == pytest.approx(0.038, abs=0.002)
+        if a == 0.96:
+            assert marg == pytest.approx(0.291, abs=0.002)
+    assert turns[0.93] == pytest.approx(-2.0, abs=1e-6) and turns[0.94] == pytest.approx(-2.0, abs=1e-6)
+    assert abs(turns[0.945]) < 1e-6 and abs(turns[0.96]) < 1e-6
+    aq = np.zeros(2)
+    K.psd_alphas(st, x, 2, aq)
+    np.testing.assert_allclose(aq, [0.96, 0.96], atol=1e-12)
