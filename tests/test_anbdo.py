@@ -740,18 +740,18 @@ def test_alpha_scale_scales_the_shared_damping():
     assert np.max(np.abs(a.y - c.y)) > 1e-9
 
 
-def test_level_suites_select_the_psd_rule_for_multiq_only():
-    """The level suites run anbdo-multiq with alpha_rule = "psd" (scoped to that algorithm: the
-    direct-Q observer and the algorithm's own default keep the table rule)."""
+def test_psd_rule_is_an_option_the_suites_leave_to_the_user():
+    """The table rule is the default on every suite (the psd rule beats more published numbers but
+    is less robust to the true plant: README, observer section); --param selects psd."""
     from benchmark.runner import AlgorithmChoice, effective_params
 
-    for level in ("level1", "level2", "level3"):
-        suite = load_suite(level)
-        assert effective_params(suite, AlgorithmChoice("anbdo-multiq"))["alpha_rule"] == "psd"
-        assert "alpha_rule" not in effective_params(suite, AlgorithmChoice("anbdo-directq"))
-        assert effective_params(suite, AlgorithmChoice("anbdo-multiq", {"alpha_rule": "table"}))["alpha_rule"] == "table"
+    for name in ("level1", "level2", "level3", "wafer"):
+        suite = load_suite(name)
+        for alg in ("anbdo-multiq", "anbdo-directq"):
+            assert "alpha_rule" not in effective_params(suite, AlgorithmChoice(alg))
+        assert effective_params(suite, AlgorithmChoice("anbdo-multiq", {"alpha_rule": "psd"}))["alpha_rule"] == "psd"
     assert make_algorithm("anbdo-multiq").params["alpha_rule"] == "table"
-    assert "alpha_rule" not in effective_params(load_suite("wafer"), AlgorithmChoice("anbdo-multiq"))
+    assert make_algorithm("anbdo-multiq", alpha_rule="psd").params["alpha_rule"] == "psd"
 
 
 def test_psd_rule_nyquist_test_finds_the_95_hz_instability():
