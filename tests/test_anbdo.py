@@ -648,7 +648,6 @@ def _psd_state(n, plant=None, **params):
 def _psd_reference(st, x, aq, fs, unc=0.0):
     """Window-averaged |S|^2 (peak, at the tones), the margin min(|L| - unc |Q M G / (1 + G C)|)
     and the winding of L, in numpy."""
-    from benchmark.algorithms.anbdo import psd_rule_grid  # noqa: F401  (the grid the state holds)
     from benchmark.qfilter import q_cascade_response
 
     n = x.size
