@@ -163,6 +163,14 @@ class TaskQueue:
         chunk, self._groups[name] = items[:size], items[size:]
         return chunk
 
+    def unprobed(self) -> int:
+        """Groups with tasks left whose first task has not gone out yet."""
+        return sum(1 for g, items in self._groups.items() if items and g not in self._probed)
+
+    def measured(self) -> bool:
+        """Whether every group with tasks left has a measured cost."""
+        return all(g in self._cost for g, items in self._groups.items() if items)
+
     def done(self, chunk: Sequence[Any], elapsed_s: float) -> None:
         """A chunk came back after ``elapsed_s`` seconds of work: the cost of its group."""
         if chunk and elapsed_s >= 0 and math.isfinite(elapsed_s):
@@ -420,7 +428,7 @@ class DaskExecutor:
         except ImportError:  # pragma: no cover - a dependency of the package
             raise UsageError("--scheduler", address, "the dask[distributed] package installed") from None
         self.address, self.max_chunk, self._cluster = address, int(max_chunk), None
-        self.in_flight_per_worker = IN_FLIGHT_PER_WORKER
+        self.chunk_s = CHUNK_SECONDS
         try:
             if address == "local":
                 n = workers or default_workers()
@@ -453,25 +461,27 @@ class DaskExecutor:
                               f"runs {digest}")
 
     def run(self, fn, context, tasks, group=str, warm=None) -> Iterator[Done]:
-        """See :class:`Executor`: the context is scattered to every worker once; the chunks
-        (:class:`TaskQueue`) go out as results come back, two per worker in flight."""
+        """See :class:`Executor`: the context is scattered to every worker once. The chunks come
+        from a :class:`TaskQueue` in two waves: each group's first task, then, once every group
+        is measured, all the others at once (the scheduler balances them; submitting chunk by
+        chunk as results come back costs a client-scheduler-worker round trip per chunk)."""
         from distributed import as_completed
 
-        n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
         ctx = self.client.scatter(context, broadcast=True, hash=False)
-        queue = TaskQueue(tasks, group, n_workers, self.max_chunk)
+        n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        queue = TaskQueue(tasks, group, n_workers, self.max_chunk, self.chunk_s)
         futures: dict = {}
         completed = as_completed()
 
-        def submit() -> None:
-            while len(queue) and len(futures) < self.in_flight_per_worker * n_workers:
+        def submit(every: bool) -> None:
+            while queue.unprobed() if not every else len(queue):
                 chunk = queue.next_chunk()
                 future = self.client.submit(_run_chunk_dask, fn, ctx, chunk, pure=False)
                 futures[future] = chunk
                 completed.add(future)
 
         try:
-            submit()
+            submit(every=False)          # the first task of every group
             for future in completed:
                 chunk = futures.pop(future)
                 try:
@@ -480,7 +490,8 @@ class DaskExecutor:
                 except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker after the allowed retries
                     results, worker = [(None, f"dask task failed ({_one_line(exc)})")] * len(chunk), ""
                 future.release()
-                submit()
+                if queue.measured() or not futures:
+                    submit(every=True)   # the rest, costliest first, sized by the measured costs
                 for task, (result, error) in zip(chunk, results):
                     yield Done(task, result, error, worker)
         finally:

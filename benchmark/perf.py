@@ -292,29 +292,48 @@ def scaleout(plant_data: str | None = None, workers: int = 2, repeats: int = 7, 
     out: dict = {"workers": workers, "runs": len(tests) * len(choices), "algorithms": [c.name for c in choices],
                  "load_average_before": list(os.getloadavg())}
     with tempfile.TemporaryDirectory() as tmp:
-        executors = {"in-process": InProcessExecutor(), "pool": PoolExecutor(workers)}
-        try:
-            executors["dask-local"] = DaskExecutor("local", workers)
-        except Exception as exc:  # noqa: BLE001 - reported, the other rows still measured
-            out["dask_error"] = f"{type(exc).__name__}: {exc}"
-        try:
-            cold: dict[str, float] = {}
+        def measure(executors: dict, cold: dict) -> dict:
+            """Best of ``repeats`` warm sweeps per executor, interleaved (a burst of the machine's
+            other load hits all alike); the first sweep of a new executor is its cold figure."""
             for name, ex in executors.items():
+                if name in cold:
+                    continue
                 cold[name] = _timed_sweep(suite, choices, tests, plant, ex, Path(tmp) / name)
                 if hasattr(ex, "max_chunk"):   # warm every worker with every kernel (one run per chunk)
                     chunk, ex.max_chunk = ex.max_chunk, 1
                     _timed_sweep(suite, choices, tests, plant, ex, Path(tmp) / name)
                     ex.max_chunk = chunk
             warm: dict[str, list[float]] = {name: [] for name in executors}
-            for _ in range(repeats):   # interleaved, so that a burst of the machine's other load hits all alike
+            for _ in range(repeats):
                 for name, ex in executors.items():
                     warm[name].append(_timed_sweep(suite, choices, tests, plant, ex, Path(tmp) / name))
+            return warm
+
+        def record(name: str, walls: list[float], cold_s: float, key: str | None = None) -> None:
+            best = min(walls)
+            out[key or name] = {"cold_wall_s": cold_s, "warm_wall_s": best, "warm_walls_s": walls,
+                                "runs_per_s": out["runs"] / best}
+            print(f"scale-out {key or name}: {out['runs']} runs in {best:.2f} s warm (best of {repeats}; "
+                  f"{cold_s:.1f} s cold)", flush=True)
+
+        # pool against one process, with no Dask cluster alive (its processes would share the cores);
+        # then Dask against the pool, both with the cluster alive
+        executors: dict = {"in-process": InProcessExecutor(), "pool": PoolExecutor(workers)}
+        cold: dict[str, float] = {}
+        try:
+            warm = measure(executors, cold)
             for name in executors:
-                best = min(warm[name])
-                out[name] = {"cold_wall_s": cold[name], "warm_wall_s": best, "warm_walls_s": warm[name],
-                             "runs_per_s": out["runs"] / best}
-                print(f"scale-out {name}: {out['runs']} runs in {best:.2f} s warm (best of {repeats}; "
-                      f"{cold[name]:.1f} s cold)", flush=True)
+                record(name, warm[name], cold[name])
+            try:
+                executors["dask-local"] = DaskExecutor("local", workers)
+            except Exception as exc:  # noqa: BLE001 - reported, the other rows still measured
+                out["dask_error"] = f"{type(exc).__name__}: {exc}"
+            if "dask-local" in executors:
+                pair = {"pool": executors["pool"], "dask-local": executors["dask-local"]}
+                warm = measure(pair, cold)
+                record("dask-local", warm["dask-local"], cold["dask-local"])
+                record("pool", warm["pool"], cold["pool"], key="pool_beside_dask")
+                executors.pop("dask-local").close()
             # compilations per worker: a fresh pool, 2 x 40 runs, the kernels each worker compiled
             pool = PoolExecutor(workers)
             try:
@@ -347,7 +366,8 @@ def scaleout(plant_data: str | None = None, workers: int = 2, repeats: int = 7, 
             out["pool_speedup"] = out["in-process"]["warm_wall_s"] / out["pool"]["warm_wall_s"]
             out["pool_speedup_cold"] = out["in-process"]["cold_wall_s"] / out["pool"]["cold_wall_s"]
         if "dask-local" in out:
-            out["dask_overhead_pct"] = 100.0 * (out["dask-local"]["warm_wall_s"] / out["pool"]["warm_wall_s"] - 1.0)
+            out["dask_overhead_pct"] = 100.0 * (out["dask-local"]["warm_wall_s"]
+                                                / out["pool_beside_dask"]["warm_wall_s"] - 1.0)
         if study_runs:
             study = load_study("robustness_level1")
             pool = PoolExecutor(workers)
@@ -370,13 +390,16 @@ def scaleout_markdown(r: dict) -> list[str]:
     lines = ["", f"## Scale-out ({r['runs']} runs: {', '.join(r['algorithms'])} on the level-1 simple steps; "
              f"{r['workers']} workers)", "",
              "| executor | warm wall (s) | runs/s | cold wall (s, compilation included) |", "|---|---|---|---|"]
-    for name in ("in-process", "pool", "dask-local"):
+    labels = {"in-process": "in-process", "pool": "pool", "pool_beside_dask": "pool, Dask cluster alive",
+              "dask-local": "dask-local"}
+    for name, label in labels.items():
         if name in r:
-            lines.append(f"| {name} | {f(r[name]['warm_wall_s'])} | {f(r[name]['runs_per_s'], 1)} | "
+            lines.append(f"| {label} | {f(r[name]['warm_wall_s'])} | {f(r[name]['runs_per_s'], 1)} | "
                          f"{f(r[name]['cold_wall_s'])} |")
     lines += ["", f"Pool / single worker: x{f(r.get('pool_speedup'))} warm (target >= 1.7), "
-              f"x{f(r.get('pool_speedup_cold'))} cold; Dask over the pool: {f(r.get('dask_overhead_pct'), 1)} % "
-              "(target <= 20 %)."]
+              f"x{f(r.get('pool_speedup_cold'))} cold, measured with no Dask cluster alive; Dask over the pool: "
+              f"{f(r.get('dask_overhead_pct'), 1)} % (target <= 20 %), both measured with the cluster alive "
+              "(its idle processes share the two cores)."]
     if "dask_error" in r:
         lines.append(f"Dask not measured: {r['dask_error']}")
     c = r.get("compilation")

@@ -90,12 +90,16 @@ def test_task_queue_probes_each_group_then_costliest_first_single_tasks_at_the_e
     assert sizes[1] == 5 and max(sizes) == 5   # 0.1 s / 20 ms
     # an unmeasured group counts as the costliest; a lost chunk goes back ahead of its group
     queue = TaskQueue([("a", 0), ("a", 1), ("b", 0), ("b", 1)], lambda x: x[0], workers=1, chunk_s=0.1)
+    assert queue.unprobed() == 2 and not queue.measured()
     first, second = queue.next_chunk(), queue.next_chunk()
-    assert (first, second) == ([("a", 0)], [("b", 0)]) and queue.cost("a") is None
+    assert (first, second) == ([("a", 0)], [("b", 0)]) and queue.cost("a") is None and queue.unprobed() == 0
     queue.done(first, 0.5)
-    assert queue.cost("a") == 0.5 and queue.next_chunk() == [("a", 1)]
+    assert not queue.measured()   # b's first task is still out (Dask waits for it before the second wave)
+    queue.done(second, 0.25)
+    assert queue.measured() and queue.cost("a") == 0.5 and queue.next_chunk() == [("a", 1)]
     queue.put_back(second)
     assert queue.next_chunk() == [("b", 0)] and queue.next_chunk() == [("b", 1)] and len(queue) == 0
+
 
 
 def test_make_executor_and_bad_worker_counts():
