@@ -332,3 +332,40 @@ def test_a_compensated_harmonic_may_sit_at_nyquist(plant):
     assert f.size == 174 and f[-1] == FS / 2
     with pytest.raises(ConfigError, match=r"at or below Nyquist \(20880 Hz\), highest is 21000 Hz"):
         compensated_frequencies(ctx, 175, 120.0)
+
+
+def test_excitation_schedule_boosts_then_returns_to_the_stated_level():
+    from benchmark.algorithms.afc_unknown_plant import excitation_envelope
+    g = excitation_envelope(int(FS), FS, 30.0, 0.25, 0.5)
+    k_hold, k_mid, k_end = int(0.25 * FS), int(0.5 * FS), int(0.75 * FS)
+    assert np.all(g[:k_hold] == 30.0) and np.all(g[k_end:] == 1.0)
+    assert g[k_mid] == pytest.approx(15.5, abs=1e-9)                 # half-way down the half-cosine
+    assert np.all(np.diff(g[k_hold:k_end + 1]) <= 0.0)
+    f = 120.0 * np.arange(1, 59)
+    n = 2 * 348 * 40
+    flat = excitation_record("multisine", 1e-10, f, FS, n, np.random.default_rng(0))
+    boosted = excitation_record("multisine", 1e-10, f, FS, n, np.random.default_rng(0), boost=30.0,
+                                hold_s=0.1, decay_s=0.1)
+    assert np.array_equal(flat, excitation_record("multisine", 1e-10, f, FS, n, np.random.default_rng(0),
+                                                  boost=1.0, hold_s=5.0, decay_s=5.0))    # boost 1: unchanged
+    assert np.std(boosted[:int(0.1 * FS) // 696 * 696]) == pytest.approx(30e-10, rel=1e-2)
+    tail = int(0.2 * FS)
+    assert np.array_equal(boosted[tail:], flat[tail:])                # the stated level after the taper
+
+
+def test_identification_stop_freezes_the_plant_model(plant):
+    n = int(0.3 * FS)
+    inp = loop_inputs(plant, np.zeros(n), np.zeros(n))
+    alg = AFCUnknownPlant(excitation_rms=1e-10, control_start_s=1e3, identification_stop_s=0.1)
+    simulate(plant, alg, inp)
+    info = alg.info()
+    after = info["log_k"] >= int(0.1 * FS) + 348
+    before = (info["log_k"] < int(0.1 * FS)) & (info["log_k"] > int(0.05 * FS))
+    th = np.concatenate([info["theta_a"], info["theta_b"]], axis=1)
+    assert np.all(th[after] == th[after][0]) and np.array_equal(th[after][-1],
+                                                                  np.r_[info["final_theta_a"], info["final_theta_b"]])
+    assert np.ptp(th[before], axis=0).max() > 0.0                    # it was adapting before
+    ref = AFCUnknownPlant(excitation_rms=1e-10, control_start_s=1e3)
+    simulate(plant, ref, loop_inputs(plant, np.zeros(n), np.zeros(n)))
+    k = int(np.argmax(info["log_k"] >= int(0.1 * FS))) - 1           # the last row before the stop agrees
+    np.testing.assert_array_equal(th[k], np.c_[ref.info()["theta_a"], ref.info()["theta_b"]][k])

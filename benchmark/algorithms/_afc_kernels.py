@@ -81,8 +81,9 @@ C_ALPHA, C_BETA, C_G1_POW, C_G1_FLOOR, C_G2_0, C_G2_K, C_G2_POW, C_G2_FLOOR, C_B
 N_CFG = 13
 # icfg (integer parameters)
 I_WARMUP, I_START, I_LOG, I_RESYNC, I_INV_INTERVAL, I_MODE, I_PROJECT, I_NCTRL, I_IDENT, \
-    I_PERIOD, I_NA, I_CHECK_INTERVAL, I_W_INTERVAL = range(13)
-N_ICFG = 13
+    I_PERIOD, I_NA, I_CHECK_INTERVAL, I_W_INTERVAL, I_ID_STOP, I_AVG = range(15)
+N_ICFG = 15
+NEVER = 2 ** 62                   # I_ID_STOP of an identification that never stops
 MODE_OFF, MODE_ADAPT, MODE_REPLAY = 0, 1, 2
 IDENT_SEED, IDENT_COMB, IDENT_AVERAGED, IDENT_COMB_OE, IDENT_COMB_REL = 0, 1, 2, 3, 4
 # cnt (integer counters)
@@ -411,8 +412,10 @@ def afc_step(st, k, y, u_prev):
     sc[S_EPS2] += eps * eps
     sc[S_NEPS] += 1.0
     u = st.exc[k % st.exc.size]
-    # plant parameters (22)
-    if icfg[I_IDENT] == IDENT_SEED:
+    # plant parameters (22), until I_ID_STOP (then theta_A, theta_B are frozen)
+    if k >= icfg[I_ID_STOP]:
+        pass
+    elif icfg[I_IDENT] == IDENT_SEED:
         _rls(vec, st.mats, cnt, cfg, icfg[I_WARMUP], o_phi, eps, na, o_pphi)
     else:
         ring = st.ring
@@ -421,7 +424,7 @@ def afc_step(st, k, y, u_prev):
         jp = (j2 + period) % (2 * period)           # k - P on the 2P ring
         a_in = u + ua                               # everything injected at the plant input
         ident = icfg[I_IDENT]
-        if ident != IDENT_AVERAGED:
+        if icfg[I_AVG] == 0:
             du = a_in - ring[1, jp]
             ring[1, j2] = a_in
             j = k % period

@@ -164,19 +164,56 @@ def modelled_frequencies(compensated_hz: np.ndarray, fs: float, fundamental_hz: 
     return np.concatenate([f, np.array(extra, dtype=float)])
 
 
+def excitation_envelope(n: int, fs: float, boost: float, hold_s: float, decay_s: float) -> np.ndarray:
+    """Amplitude schedule of the excitation: ``boost`` until ``hold_s``, then down to 1 over ``decay_s``.
+
+    ``g(t) = boost`` for ``t < hold_s``, ``1 + (boost - 1) (1 + cos(pi (t - hold_s) / decay_s)) / 2``
+    on ``[hold_s, hold_s + decay_s)`` (a half-cosine taper, no step) and exactly 1 afterwards, so
+    the steady state is the level ``excitation_rms`` states and a multisine is again periodic there.
+
+    Parameters
+    ----------
+    n : int
+        Samples.
+    fs : float
+        Sampling rate in Hz.
+    boost : float
+        Amplitude factor of the early excitation (1: constant level).
+    hold_s, decay_s : float
+        Duration of the boosted level and of the taper, in s.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``g(k / fs)``, ``k = 0 .. n-1``.
+    """
+    t = np.arange(n) / fs
+    g = np.ones(n)
+    g[t < hold_s] = boost
+    if decay_s > 0.0:
+        x = (t - hold_s) / decay_s
+        taper = (x >= 0.0) & (x < 1.0)
+        g[taper] = 1.0 + (boost - 1.0) * 0.5 * (1.0 + np.cos(np.pi * x[taper]))
+    return g
+
+
 def excitation_record(kind: str, rms: float, freqs_hz: np.ndarray, fs: float, n: int,
-                      rng: np.random.Generator, tilt: float = 0.0, knee_hz: float = 1000.0) -> np.ndarray:
+                      rng: np.random.Generator, tilt: float = 0.0, knee_hz: float = 1000.0,
+                      boost: float = 1.0, hold_s: float = 0.0, decay_s: float = 0.0) -> np.ndarray:
     """The exogenous excitation ``u(k)``, ``k = 0 .. n-1`` (plant input units).
 
     ``multisine``: sines at ``f_1 / 2`` and the midpoints of consecutive compensated
     frequencies with amplitudes proportional to ``max(1, f / knee_hz) ** tilt`` (``tilt = 0``:
     equal amplitudes ``rms sqrt(2 / m)``), scaled to the RMS ``rms``, Schroeder phases
-    ``-pi j (j - 1) / m`` (low crest factor); ``white``: Gaussian of std ``rms``.
+    ``-pi j (j - 1) / m`` (low crest factor); ``white``: Gaussian of std ``rms``. With
+    ``boost != 1`` either is multiplied by :func:`excitation_envelope` (``boost`` times the level
+    until ``hold_s``, back to ``rms`` over ``decay_s``).
     """
     if kind == "none" or rms == 0.0 or n == 0:
         return np.zeros(max(n, 1))
     if kind == "white":
-        return rms * rng.standard_normal(n)
+        out = rms * rng.standard_normal(n)
+        return out if boost == 1.0 else out * excitation_envelope(n, fs, boost, hold_s, decay_s)
     f = np.sort(np.asarray(freqs_hz, dtype=float))
     lines = np.concatenate([[f[0] / 2], 0.5 * (f[:-1] + f[1:])])
     m = lines.size
@@ -186,7 +223,7 @@ def excitation_record(kind: str, rms: float, freqs_hz: np.ndarray, fs: float, n:
     out = np.zeros(n)
     for j, (fj, aj) in enumerate(zip(lines, amps), start=1):
         out += aj * np.sin(2 * np.pi * fj * t - np.pi * j * (j - 1) / m)
-    return out
+    return out if boost == 1.0 else out * excitation_envelope(n, fs, boost, hold_s, decay_s)
 
 
 def feedforward_waveform(freqs_hz, re, im, fs: float, n: int, start: int = 0) -> np.ndarray:
@@ -248,6 +285,11 @@ class AFCUnknownPlant(KernelAlgorithm):
         "excitation_rms": 0.0,
         "excitation_tilt": 0.0,
         "excitation_knee_hz": 1000.0,
+        "excitation_boost": 1.0,
+        "excitation_hold_s": 0.0,
+        "excitation_decay_s": 0.0,
+        "identification_stop_s": 0.0,
+        "synchronous_average": False,
         "gamma1_power": 1.0,
         "gamma1_floor": 0.0,
         "gamma2_0": 0.5,
@@ -292,6 +334,14 @@ class AFCUnknownPlant(KernelAlgorithm):
         "excitation_tilt": Param("multisine line amplitudes grow as (f / excitation_knee_hz)^tilt above the "
                                  "knee (rough prior of a VCM's 1/f^2 roll-off; 0: flat)", "", 0.0, 4.0),
         "excitation_knee_hz": Param("knee of the excitation tilt", "Hz", 0.0, open_low=True),
+        "excitation_boost": Param("amplitude factor of the early excitation: boost x excitation_rms until "
+                                  "excitation_hold_s, back to excitation_rms over excitation_decay_s "
+                                  "(1: constant level)", "", 1.0, 1e6),
+        "excitation_hold_s": Param("duration of the boosted excitation", "s", 0.0),
+        "excitation_decay_s": Param("half-cosine taper from the boosted level to excitation_rms", "s", 0.0),
+        "synchronous_average": Param("comb / comb-oe / comb-relative on e and a averaged synchronously over "
+                                     "2 periods, as 'averaged' (multisine excitation)"),
+        "identification_stop_s": Param("time theta_A, theta_B are frozen (0: identified throughout)", "s", 0.0),
         "gamma1_power": Param("gamma_1(k) = (k+1)^-p of the plant-parameter update (1: RLS)", "", 0.0, 1.0,
                               open_low=True),
         "gamma1_floor": Param("lower bound of gamma_1 (0: decreasing to zero)", "", 0.0, 1.0, open_high=True),
@@ -366,12 +416,15 @@ class AFCUnknownPlant(KernelAlgorithm):
         icfg[K.I_INV_INTERVAL] = p["inverse_interval"]
         icfg[K.I_CHECK_INTERVAL] = p["a_check_interval"]
         icfg[K.I_W_INTERVAL] = p["weight_interval"]
+        icfg[K.I_ID_STOP] = int(round(p["identification_stop_s"] * fs)) if p["identification_stop_s"] > 0 else K.NEVER
         cfg[K.C_WMARGIN] = p["weight_margin"]
         icfg[K.I_MODE] = mode
         icfg[K.I_PROJECT] = int(bool(p["project_a"]))
         icfg[K.I_NCTRL] = n_ctrl
         period = 1
-        if p["identification"] == "averaged" and p["excitation"] != "multisine" and mode == K.MODE_ADAPT:
+        averaged = p["identification"] == "averaged" or (bool(p["synchronous_average"])
+                                                          and p["identification"] != "seed")
+        if averaged and p["excitation"] != "multisine" and mode == K.MODE_ADAPT:
             raise ConfigError(f"algorithm {self.name}", "identification",
                               "'comb' or 'seed' with a white excitation ('averaged' needs the multisine, "
                               "periodic over two revolutions)")
@@ -385,6 +438,7 @@ class AFCUnknownPlant(KernelAlgorithm):
                                   f"fs / f0 an integer, got fs / f0 = {fs / f0:.6g}")
             icfg[K.I_IDENT] = _IDENT_CODES[p["identification"]]
         icfg[K.I_PERIOD] = period
+        icfg[K.I_AVG] = int(averaged)
         icfg[K.I_NA] = na
         xd = np.stack([re, im]) if mode == K.MODE_REPLAY else None
         exc = np.zeros(1)
@@ -396,7 +450,8 @@ class AFCUnknownPlant(KernelAlgorithm):
                     if float(p["fundamental_hz"]) == 0.0 and len(context.harmonics_hz) else freqs[:n_ctrl])
             exc = excitation_record(p["excitation"], float(p["excitation_rms"]), grid, fs,
                                     int(context.n_samples), rng, float(p["excitation_tilt"]),
-                                    float(p["excitation_knee_hz"]))
+                                    float(p["excitation_knee_hz"]), float(p["excitation_boost"]),
+                                    float(p["excitation_hold_s"]), float(p["excitation_decay_s"]))
         self.freqs_hz = freqs[:n_ctrl]
         state = K.new_state(cfg, icfg, freqs, n_ctrl, period, exc, n_log, xd)
         return K.afc_step, state
