@@ -49,6 +49,8 @@ def test_parameters_are_table_1_and_refuse_bad_values():
     with pytest.raises(ConfigError, match="identification"):
         AFCUnknownPlant(identification="magic")
     assert AFCUnknownPlant(**alg.params).params == alg.params
+    with pytest.raises(ConfigError, match="synchronous_average"):
+        AFCUnknownPlant(identification="seed", synchronous_average=True)
 
 
 def test_schur_cohn_agrees_with_the_roots():
@@ -369,3 +371,27 @@ def test_identification_stop_freezes_the_plant_model(plant):
     simulate(plant, ref, loop_inputs(plant, np.zeros(n), np.zeros(n)))
     k = int(np.argmax(info["log_k"] >= int(0.1 * FS))) - 1           # the last row before the stop agrees
     np.testing.assert_array_equal(th[k], np.c_[ref.info()["theta_a"], ref.info()["theta_b"]][k])
+
+
+def test_synchronous_average_removes_the_nrro_bias_of_the_relative_fit(plant):
+    # identification only, the NRRO of hdd's rro58-nrro on, 2 s, excitation 1e-7 (1000 x Table I's
+    # level: the boosted phase of the schedule): the continuous NRRO biases the equation error,
+    # the synchronous average keeps only the excitation lines (measured 11.9 dB / 57 deg -> 2.4 / 12)
+    from benchmark.scenarios import disturbance, input_disturbance, load_suite
+    test = load_suite("hdd").test("rro58-nrro")
+    n = int(2.0 * FS)
+    p, _ = disturbance(test, FS, seed=0)
+    d = input_disturbance(test, FS, seed=0)
+    f = 120.0 * np.arange(1, 59)
+    r_true = loop_figures(plant, f)["R"]
+    err = {}
+    for avg in (False, True):
+        alg = AFCUnknownPlant(excitation_rms=1e-7, control_start_s=1e3, n_a=8, identification="comb-relative",
+                              synchronous_average=avg, average_memory=1e6)
+        simulate(plant, alg, loop_inputs(plant, p[:n], np.zeros(n), d[:n]))
+        info = alg.info()
+        d_db, d_deg = an.model_error(r_true, an.identified_response(info["final_theta_a"], info["final_theta_b"],
+                                                                    f, FS))
+        err[avg] = (np.max(np.abs(d_db)), np.max(np.abs(d_deg)))
+    assert err[True][0] < 3.0 and err[True][1] < 20.0
+    assert err[False][0] > 8.0

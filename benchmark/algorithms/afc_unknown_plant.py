@@ -373,6 +373,10 @@ class AFCUnknownPlant(KernelAlgorithm):
             raise ConfigError(f"algorithm {self.name}", "alpha",
                               f"0 < alpha << beta < 1 (eq. 25), got alpha = {self.params['alpha']:g}, "
                               f"beta = {self.params['beta']:g}")
+        if self.params["synchronous_average"] and self.params["identification"] == "seed":
+            raise ConfigError(f"algorithm {self.name}", "synchronous_average",
+                              "identification 'comb', 'comb-oe' or 'comb-relative' (the average is over the "
+                              "period-differenced signals), got 'seed'")
 
     def build(self, context: LoopContext):
         p = self.params
@@ -422,8 +426,7 @@ class AFCUnknownPlant(KernelAlgorithm):
         icfg[K.I_PROJECT] = int(bool(p["project_a"]))
         icfg[K.I_NCTRL] = n_ctrl
         period = 1
-        averaged = p["identification"] == "averaged" or (bool(p["synchronous_average"])
-                                                          and p["identification"] != "seed")
+        averaged = p["identification"] == "averaged" or bool(p["synchronous_average"])
         if averaged and p["excitation"] != "multisine" and mode == K.MODE_ADAPT:
             raise ConfigError(f"algorithm {self.name}", "identification",
                               "'comb' or 'seed' with a white excitation ('averaged' needs the multisine, "
