@@ -395,3 +395,32 @@ def test_synchronous_average_removes_the_nrro_bias_of_the_relative_fit(plant):
         err[avg] = (np.max(np.abs(d_db)), np.max(np.abs(d_deg)))
     assert err[True][0] < 3.0 and err[True][1] < 20.0
     assert err[False][0] > 8.0
+
+
+def test_emphasis_shapes_the_lines_and_the_relative_prefilter_divides_it_out():
+    from benchmark.algorithms import _afc_kernels as K
+    from benchmark.algorithms.afc_unknown_plant import emphasis_gain
+    rho = np.exp(-2 * np.pi * 1000.0 / FS)
+    assert emphasis_gain([0.0], FS, 1000.0)[0] == pytest.approx(1 - rho, rel=1e-12)
+    assert emphasis_gain([FS / 2], FS, 1000.0)[0] == pytest.approx(1 + rho, rel=1e-12)
+    f = 120.0 * np.arange(1, 59)
+    n = 2 * 348 * 20
+    x = excitation_record("multisine", 1e-10, f, FS, n, np.random.default_rng(0), emphasis_hz=1000.0)
+    assert np.std(x) == pytest.approx(1e-10, rel=1e-3)
+    lines = np.r_[60.0, 0.5 * (f[:-1] + f[1:])]
+    amp = np.abs(np.fft.rfft(x))[np.round(lines * n / FS).astype(int)]
+    np.testing.assert_allclose(amp / amp[0], emphasis_gain(lines, FS, 1000.0) / emphasis_gain([60.0], FS, 1000.0),
+                               rtol=1e-6)
+    # comb-relative: W = B_hat (monic, without its delay) times (1 - rho q^-1)
+    na = 3
+    icfg = np.zeros(K.N_ICFG, dtype=np.int64)
+    icfg[K.I_NA], icfg[K.I_IDENT] = na, K.IDENT_COMB_REL
+    cfg = np.zeros(K.N_CFG)
+    cfg[K.C_FS], cfg[K.C_WMARGIN], cfg[K.C_EMPH] = FS, 0.01, rho
+    st = K.new_state(cfg, icfg, np.array([120.0]), 1, 1, np.zeros(1), 0)
+    o_w = K.vec_offsets(na)["wf"]
+    st.vec[na:2 * na] = 2.0 * np.array([1.0, -0.7, 0.1])        # 2 (1 - 0.5 q^-1)(1 - 0.2 q^-1)
+    assert K._refresh_weight(st, na, o_w)
+    np.testing.assert_allclose(st.vec[o_w:o_w + na], np.convolve([1.0, -0.7, 0.1], [1.0, -rho])[1:], rtol=1e-12)
+    with pytest.raises(ConfigError, match="excitation_emphasis_hz"):
+        AFCUnknownPlant(excitation_emphasis_hz=1000.0)           # identification 'comb'

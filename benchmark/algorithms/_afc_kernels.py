@@ -77,8 +77,8 @@ __all__ = ["AFCState", "afc_step", "schur_stable", "new_state"]
 
 # cfg (float parameters)
 C_ALPHA, C_BETA, C_G1_POW, C_G1_FLOOR, C_G2_0, C_G2_K, C_G2_POW, C_G2_FLOOR, C_BFLOOR, C_FS, \
-    C_AMARGIN, C_AVG_FLOOR, C_WMARGIN = range(13)
-N_CFG = 13
+    C_AMARGIN, C_AVG_FLOOR, C_WMARGIN, C_EMPH = range(14)
+N_CFG = 14
 # icfg (integer parameters)
 I_WARMUP, I_START, I_LOG, I_RESYNC, I_INV_INTERVAL, I_MODE, I_PROJECT, I_NCTRL, I_IDENT, \
     I_PERIOD, I_NA, I_CHECK_INTERVAL, I_W_INTERVAL, I_ID_STOP, I_AVG = range(15)
@@ -208,6 +208,8 @@ def _refresh_weight(st, na, o_w):
     matters: roots outside the unit circle are reflected to ``1 / conj(z)`` and every root is
     pulled radially to at most ``1 - C_WMARGIN`` (a stable ``1/W``); ``W`` is then made monic,
     ``W = 1 + w_1 q^-1 + ... + w_m q^-m`` with ``w`` in ``vec[o_w:o_w+na]`` (``m = n_A`` or ``n_A - 1``).
+    With ``C_EMPH = rho > 0`` (``IDENT_COMB_REL`` only) ``W`` is multiplied by ``1 - rho q^-1``, the
+    emphasis of the excitation's spectrum, so the fit weighs every line as with a flat excitation.
     """
     vec = st.vec
     rel = st.icfg[I_IDENT] == IDENT_COMB_REL
@@ -232,7 +234,8 @@ def _refresh_weight(st, na, o_w):
             return False
     roots = np.roots(c)
     rmax = 1.0 - st.cfg[C_WMARGIN]
-    w = np.zeros(m + 1, dtype=np.complex128)
+    rho = st.cfg[C_EMPH]
+    w = np.zeros(m + 2, dtype=np.complex128)
     w[0] = 1.0
     for j in range(m):
         z = roots[j]
@@ -244,6 +247,10 @@ def _refresh_weight(st, na, o_w):
             z = z * (rmax / r)
         for i in range(j + 1, 0, -1):        # (1 - z q^-1) times the product so far
             w[i] = w[i] - z * w[i - 1]
+    if rho > 0.0 and m < na:
+        m += 1                               # the excitation's emphasis (1 - rho q^-1) compensated
+        for i in range(m, 0, -1):
+            w[i] = w[i] - rho * w[i - 1]
     for i in range(na):
         vec[o_w + i] = w[i + 1].real if i < m else 0.0
     return True

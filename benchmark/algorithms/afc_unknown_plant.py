@@ -207,15 +207,25 @@ def excitation_envelope(n: int, fs: float, boost: float, hold_s: float, decay_s:
     return g
 
 
+def emphasis_gain(f_hz, fs: float, emphasis_hz: float) -> np.ndarray:
+    """``|1 - rho exp(-j 2 pi f / fs)|``, ``rho = exp(-2 pi emphasis_hz / fs)``: the excitation's emphasis."""
+    rho = math.exp(-2.0 * math.pi * emphasis_hz / fs)
+    return np.abs(1.0 - rho * np.exp(-2j * np.pi * np.asarray(f_hz, dtype=float) / fs))
+
+
 def excitation_record(kind: str, rms: float, freqs_hz: np.ndarray, fs: float, n: int,
                       rng: np.random.Generator, tilt: float = 0.0, knee_hz: float = 1000.0,
-                      boost: float = 1.0, hold_s: float = 0.0, decay_s: float = 0.0) -> np.ndarray:
+                      boost: float = 1.0, hold_s: float = 0.0, decay_s: float = 0.0,
+                      emphasis_hz: float = 0.0) -> np.ndarray:
     """The exogenous excitation ``u(k)``, ``k = 0 .. n-1`` (plant input units).
 
     ``multisine``: sines at ``f_1 / 2`` and the midpoints of consecutive compensated
     frequencies with amplitudes proportional to ``max(1, f / knee_hz) ** tilt`` (``tilt = 0``:
     equal amplitudes ``rms sqrt(2 / m)``), scaled to the RMS ``rms``, Schroeder phases
-    ``-pi j (j - 1) / m`` (low crest factor); ``white``: Gaussian of std ``rms``. With
+    ``-pi j (j - 1) / m`` (low crest factor), and with ``emphasis_hz > 0`` also proportional to
+    ``|1 - rho exp(-j w)|``, ``rho = exp(-2 pi emphasis_hz / fs)`` (a first-order emphasis of the
+    high band, rising as ``f / emphasis_hz`` above it; ``comb-relative`` divides it out of its fit);
+    ``white``: Gaussian of std ``rms``. With
     ``boost != 1`` either is multiplied by :func:`excitation_envelope` (``boost`` times the level
     until ``hold_s``, back to ``rms`` over ``decay_s``).
     """
@@ -228,6 +238,8 @@ def excitation_record(kind: str, rms: float, freqs_hz: np.ndarray, fs: float, n:
     lines = np.concatenate([[f[0] / 2], 0.5 * (f[:-1] + f[1:])])
     m = lines.size
     shape = np.maximum(1.0, lines / knee_hz) ** tilt
+    if emphasis_hz > 0.0:
+        shape = shape * emphasis_gain(lines, fs, emphasis_hz)
     amps = rms * math.sqrt(2.0) * shape / math.sqrt(np.sum(shape ** 2))
     t = np.arange(n) / fs
     out = np.zeros(n)
@@ -298,6 +310,7 @@ class AFCUnknownPlant(KernelAlgorithm):
         "excitation_boost": 1.0,
         "excitation_hold_s": 0.0,
         "excitation_decay_s": 0.0,
+        "excitation_emphasis_hz": 0.0,
         "identification_stop_s": 0.0,
         "synchronous_average": False,
         "gamma1_power": 1.0,
@@ -351,6 +364,9 @@ class AFCUnknownPlant(KernelAlgorithm):
         "excitation_decay_s": Param("half-cosine taper from the boosted level to excitation_rms", "s", 0.0),
         "synchronous_average": Param("comb / comb-oe / comb-relative on e and a averaged synchronously over "
                                      "2 periods, as 'averaged' (multisine excitation)"),
+        "excitation_emphasis_hz": Param("multisine line amplitudes times |1 - rho exp(-j w)|, rho = exp(-2 pi "
+                                        "f_e / fs): more power where the loop's response is small, divided "
+                                        "out of the comb-relative fit (0: off; comb-relative only)", "Hz", 0.0),
         "identification_stop_s": Param("time theta_A, theta_B are frozen (0: identified throughout)", "s", 0.0),
         "gamma1_power": Param("gamma_1(k) = (k+1)^-p of the plant-parameter update (1: RLS)", "", 0.0, 1.0,
                               open_low=True),
@@ -383,6 +399,10 @@ class AFCUnknownPlant(KernelAlgorithm):
             raise ConfigError(f"algorithm {self.name}", "alpha",
                               f"0 < alpha << beta < 1 (eq. 25), got alpha = {self.params['alpha']:g}, "
                               f"beta = {self.params['beta']:g}")
+        if self.params["excitation_emphasis_hz"] > 0 and self.params["identification"] != "comb-relative":
+            raise ConfigError(f"algorithm {self.name}", "excitation_emphasis_hz",
+                              "identification 'comb-relative' (its prefilter divides the emphasis out), got "
+                              f"'{self.params['identification']}'")
         if self.params["synchronous_average"] and self.params["identification"] == "seed":
             raise ConfigError(f"algorithm {self.name}", "synchronous_average",
                               "identification 'comb', 'comb-oe' or 'comb-relative' (the average is over the "
@@ -432,6 +452,8 @@ class AFCUnknownPlant(KernelAlgorithm):
         icfg[K.I_W_INTERVAL] = p["weight_interval"]
         icfg[K.I_ID_STOP] = int(round(p["identification_stop_s"] * fs)) if p["identification_stop_s"] > 0 else K.NEVER
         cfg[K.C_WMARGIN] = p["weight_margin"]
+        if p["excitation_emphasis_hz"] > 0:
+            cfg[K.C_EMPH] = math.exp(-2.0 * math.pi * p["excitation_emphasis_hz"] / fs)
         icfg[K.I_MODE] = mode
         icfg[K.I_PROJECT] = int(bool(p["project_a"]))
         icfg[K.I_NCTRL] = n_ctrl
@@ -464,7 +486,8 @@ class AFCUnknownPlant(KernelAlgorithm):
             exc = excitation_record(p["excitation"], float(p["excitation_rms"]), grid, fs,
                                     int(context.n_samples), rng, float(p["excitation_tilt"]),
                                     float(p["excitation_knee_hz"]), float(p["excitation_boost"]),
-                                    float(p["excitation_hold_s"]), float(p["excitation_decay_s"]))
+                                    float(p["excitation_hold_s"]), float(p["excitation_decay_s"]),
+                                    float(p["excitation_emphasis_hz"]))
         self.freqs_hz = freqs[:n_ctrl]
         state = K.new_state(cfg, icfg, freqs, n_ctrl, period, exc, n_log, xd)
         return K.afc_step, state
