@@ -424,3 +424,26 @@ def test_emphasis_shapes_the_lines_and_the_relative_prefilter_divides_it_out():
     np.testing.assert_allclose(st.vec[o_w:o_w + na], np.convolve([1.0, -0.7, 0.1], [1.0, -rho])[1:], rtol=1e-12)
     with pytest.raises(ConfigError, match="excitation_emphasis_hz"):
         AFCUnknownPlant(excitation_emphasis_hz=1000.0)           # identification 'comb'
+
+
+def test_emphasised_schedule_identifies_the_loop_with_the_nrro_on(plant):
+    # hdd's rro58-nrro, control on (Table I's alpha, beta), 3.5 s: a boost of 800 over the emphasised
+    # (f_e = 1 kHz) multisine for 3 s, identification frozen at 3 s, the taper back to 1e-10 by 3.5 s
+    # (measured worst of 58: 1.7 dB / 9 deg, as the 14 s row; the default comb n_a = 5: 38.4 dB)
+    from benchmark.scenarios import disturbance, input_disturbance, load_suite
+    test = load_suite("hdd").test("rro58-nrro")
+    n = int(3.5 * FS)
+    p, _ = disturbance(test, FS, seed=0)
+    d = input_disturbance(test, FS, seed=0)
+    alg = AFCUnknownPlant(excitation_rms=1e-10, n_a=8, identification="comb-relative", synchronous_average=True,
+                          average_memory=1e6, weight_margin=0.003, excitation_emphasis_hz=1000.0,
+                          excitation_boost=800.0, excitation_hold_s=3.0, excitation_decay_s=0.5,
+                          identification_stop_s=3.0)
+    r = simulate(plant, alg, loop_inputs(plant, p[:n], np.zeros(n), d[:n]))
+    info = alg.info()
+    f = 120.0 * np.arange(1, 59)
+    d_db, d_deg = an.model_error(loop_figures(plant, f)["R"],
+                                 an.identified_response(info["final_theta_a"], info["final_theta_b"], f, FS))
+    assert np.max(np.abs(d_db)) < 2.5 and np.max(np.abs(d_deg)) < 15.0
+    pes = np.sqrt(np.mean(r.y[int(0.5 * FS):int(3.0 * FS)] ** 2))
+    assert 20e-9 < pes < 40e-9                                         # the strong excitation's cost (29 nm)
