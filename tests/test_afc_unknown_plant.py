@@ -447,3 +447,22 @@ def test_emphasised_schedule_identifies_the_loop_with_the_nrro_on(plant):
     assert np.max(np.abs(d_db)) < 2.5 and np.max(np.abs(d_deg)) < 15.0
     pes = np.sqrt(np.mean(r.y[int(0.5 * FS):int(3.0 * FS)] ** 2))
     assert 20e-9 < pes < 40e-9                                         # the strong excitation's cost (29 nm)
+
+
+def test_control_rescale_is_the_faster_rule_from_its_time_on(plant):
+    inp, y_ol = rro_inputs(plant, 5, 1.0)
+    fast = simulate(plant, AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5, **FAST), inp).y
+    # Table I's alpha, beta rescaled by 10 from the first sample: the FAST rule (alpha 4e-4, 1 - beta 2e-6)
+    resc = simulate(plant, AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5, control_rescale_s=1e-9,
+                                           control_rescale_factor=10.0), inp).y
+    np.testing.assert_allclose(resc, fast, rtol=0, atol=1e-9 * np.max(np.abs(fast)))
+    slow = simulate(plant, AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5), inp).y
+    late = simulate(plant, AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5, control_rescale_s=0.5,
+                                           control_rescale_factor=10.0), inp).y
+    k = int(0.5 * FS)
+    assert np.array_equal(late[:k + 1], slow[:k + 1]) and not np.array_equal(late, slow)
+    att = harmonic_attenuation_db(y_ol, late, FS, 120.0, np.arange(1, 6), (0.75, 1.0))
+    att_slow = harmonic_attenuation_db(y_ol, slow, FS, 120.0, np.arange(1, 6), (0.75, 1.0))
+    assert np.all(att > 45.5) and np.all(att_slow < 13.0)   # measured 46.1-46.2 (the theory 46.06) and 11.5-11.9 dB
+    with pytest.raises(ConfigError, match="control_rescale_factor"):
+        AFCUnknownPlant(control_rescale_s=1.0, control_rescale_factor=100.0, alpha=0.02)

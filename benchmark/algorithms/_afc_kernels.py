@@ -77,12 +77,12 @@ __all__ = ["AFCState", "afc_step", "schur_stable", "new_state"]
 
 # cfg (float parameters)
 C_ALPHA, C_BETA, C_G1_POW, C_G1_FLOOR, C_G2_0, C_G2_K, C_G2_POW, C_G2_FLOOR, C_BFLOOR, C_FS, \
-    C_AMARGIN, C_AVG_FLOOR, C_WMARGIN, C_EMPH = range(14)
-N_CFG = 14
+    C_AMARGIN, C_AVG_FLOOR, C_WMARGIN, C_EMPH, C_ALPHA_2, C_BETA_2 = range(16)
+N_CFG = 16
 # icfg (integer parameters)
 I_WARMUP, I_START, I_LOG, I_RESYNC, I_INV_INTERVAL, I_MODE, I_PROJECT, I_NCTRL, I_IDENT, \
-    I_PERIOD, I_NA, I_CHECK_INTERVAL, I_W_INTERVAL, I_ID_STOP, I_AVG = range(15)
-N_ICFG = 15
+    I_PERIOD, I_NA, I_CHECK_INTERVAL, I_W_INTERVAL, I_ID_STOP, I_AVG, I_RESCALE = range(16)
+N_ICFG = 16
 NEVER = 2 ** 62                   # I_ID_STOP of an identification that never stops
 MODE_OFF, MODE_ADAPT, MODE_REPLAY = 0, 1, 2
 IDENT_SEED, IDENT_COMB, IDENT_AVERAGED, IDENT_COMB_OE, IDENT_COMB_REL = 0, 1, 2, 3, 4
@@ -489,6 +489,9 @@ def afc_step(st, k, y, u_prev):
     if control:
         alpha = cfg[C_ALPHA]
         beta = cfg[C_BETA]
+        if k >= icfg[I_RESCALE]:             # the rescaled rule: the same alpha / (1 - beta), another notch width
+            alpha = cfg[C_ALPHA_2]
+            beta = cfg[C_BETA_2]
         for h in range(nc):
             c = harm[H_C, h]
             s = harm[H_S, h]

@@ -313,6 +313,8 @@ class AFCUnknownPlant(KernelAlgorithm):
         "excitation_emphasis_hz": 0.0,
         "identification_stop_s": 0.0,
         "synchronous_average": False,
+        "control_rescale_s": 0.0,
+        "control_rescale_factor": 1.0,
         "gamma1_power": 1.0,
         "gamma1_floor": 0.0,
         "gamma2_0": 0.5,
@@ -367,6 +369,11 @@ class AFCUnknownPlant(KernelAlgorithm):
         "excitation_emphasis_hz": Param("multisine line amplitudes times |1 - rho exp(-j w)|, rho = exp(-2 pi "
                                         "f_e / fs): more power where the loop's response is small, divided "
                                         "out of the comb-relative fit (0: off; comb-relative only)", "Hz", 0.0),
+        "control_rescale_s": Param("time from which the control rule (24) runs with alpha and 1 - beta times "
+                                   "control_rescale_factor (the same steady state (1 - beta)/(1 - beta + alpha); "
+                                   "> 1: a wider notch at each harmonic; 0: never)", "s", 0.0),
+        "control_rescale_factor": Param("factor on alpha and 1 - beta from control_rescale_s on", "", 0.0, 100.0,
+                                        open_low=True),
         "identification_stop_s": Param("time theta_A, theta_B are frozen (0: identified throughout)", "s", 0.0),
         "gamma1_power": Param("gamma_1(k) = (k+1)^-p of the plant-parameter update (1: RLS)", "", 0.0, 1.0,
                               open_low=True),
@@ -399,6 +406,12 @@ class AFCUnknownPlant(KernelAlgorithm):
             raise ConfigError(f"algorithm {self.name}", "alpha",
                               f"0 < alpha << beta < 1 (eq. 25), got alpha = {self.params['alpha']:g}, "
                               f"beta = {self.params['beta']:g}")
+        f = self.params["control_rescale_factor"]
+        a2, b2 = self.params["alpha"] * f, 1.0 - (1.0 - self.params["beta"]) * f
+        if self.params["control_rescale_s"] > 0 and not 0.0 < a2 < b2 < 1.0:
+            raise ConfigError(f"algorithm {self.name}", "control_rescale_factor",
+                              f"0 < alpha f << 1 - (1 - beta) f < 1 (eq. 25 for the rescaled rule), got alpha f = "
+                              f"{a2:g}, 1 - (1 - beta) f = {b2:g}")
         if self.params["excitation_emphasis_hz"] > 0 and self.params["identification"] != "comb-relative":
             raise ConfigError(f"algorithm {self.name}", "excitation_emphasis_hz",
                               "identification 'comb-relative' (its prefilter divides the emphasis out), got "
@@ -450,6 +463,9 @@ class AFCUnknownPlant(KernelAlgorithm):
         icfg[K.I_INV_INTERVAL] = p["inverse_interval"]
         icfg[K.I_CHECK_INTERVAL] = p["a_check_interval"]
         icfg[K.I_W_INTERVAL] = p["weight_interval"]
+        icfg[K.I_RESCALE] = int(round(p["control_rescale_s"] * fs)) if p["control_rescale_s"] > 0 else K.NEVER
+        cfg[K.C_ALPHA_2] = p["alpha"] * p["control_rescale_factor"]
+        cfg[K.C_BETA_2] = 1.0 - (1.0 - p["beta"]) * p["control_rescale_factor"]
         icfg[K.I_ID_STOP] = int(round(p["identification_stop_s"] * fs)) if p["identification_stop_s"] > 0 else K.NEVER
         cfg[K.C_WMARGIN] = p["weight_margin"]
         if p["excitation_emphasis_hz"] > 0:
