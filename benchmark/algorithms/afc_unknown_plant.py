@@ -42,15 +42,19 @@ What differs from the equations as printed, and why (each selectable):
   ``tests/test_afc_unknown_plant.py``). ``"averaged"``: the same on a synchronous average of
   ``e`` and ``a`` over two periods (noise averaged down; multisine excitation only).
 * with the NRRO on (suite ``hdd``, ``rro58-nrro``) every form above is biased 33-46 dB off: the
-  equation error sees the continuous NRRO spectrum against the excitation's lines. Three options
-  (all off by default): ``synchronous_average`` runs ``comb`` / ``comb-oe`` / ``comb-relative`` on the
+  equation error sees the continuous NRRO spectrum against the excitation's lines. Options (all off
+  by default): ``synchronous_average`` runs ``comb`` / ``comb-oe`` / ``comb-relative`` on the
   two-period synchronous averages (only the excitation lines are left; ``average_memory = 1e6``: a
-  plain mean), ``excitation_boost`` / ``excitation_hold_s`` / ``excitation_decay_s`` a strong early
-  excitation tapered back to ``excitation_rms`` (:func:`excitation_envelope`), and
-  ``identification_stop_s`` freezes ``theta_A, theta_B``. With ``n_a = 8``, ``comb-relative``, the
-  average, ``weight_margin = 0.003``, a boost of 1000 held 3 s, a 0.5 s taper and the stop at 3 s the
-  worst model error over the 58 harmonics is 2.1 / 2.1 / 1.5 dB, 10-11 deg on RT / LT / HT (the
-  default 38.4 dB on RT), at the cost of 88 nm RMS of PES during the strong excitation (README).
+  plain mean); ``excitation_boost`` / ``excitation_hold_s`` / ``excitation_decay_s`` a strong early
+  excitation tapered back to ``excitation_rms`` (:func:`excitation_envelope`);
+  ``excitation_emphasis_hz`` lines times ``|1 - rho exp(-j w)|`` (:func:`emphasis_gain`), divided out
+  of the ``comb-relative`` fit by its prefilter; ``identification_stop_s`` freezes ``theta_A,
+  theta_B``; ``control_rescale_s`` / ``control_rescale_factor`` scale ``alpha`` and ``1 - beta``
+  together from that time (the same steady state, another notch width). With ``n_a = 8``,
+  ``comb-relative``, the average, ``weight_margin = 0.003``, ``excitation_emphasis_hz = 1000``, a
+  boost of 800 held 3 s, a 0.5 s taper and the stop at 3 s the worst model error over the 58
+  harmonics is 1.7 / 2.5 / 1.2 dB, 5-10 deg on RT / LT / HT (the default 38.4 dB on RT), at the cost
+  of 28-32 nm RMS of PES during the strong excitation (README).
 * ``inverse_interval``, ``a_check_interval`` (default 8): ``D_B^-1`` and the stability test of
   ``A_hat`` are refreshed every 8 samples (0.19 ms at 41.76 kHz) for speed; 1 gives (24) and the
   projection test sample by sample.
