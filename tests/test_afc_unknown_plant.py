@@ -49,6 +49,8 @@ def test_parameters_are_table_1_and_refuse_bad_values():
     with pytest.raises(ConfigError, match="identification"):
         AFCUnknownPlant(identification="magic")
     assert AFCUnknownPlant(**alg.params).params == alg.params
+    with pytest.raises(ConfigError, match="synchronous_average"):
+        AFCUnknownPlant(identification="seed", synchronous_average=True)
 
 
 def test_schur_cohn_agrees_with_the_roots():
@@ -332,3 +334,135 @@ def test_a_compensated_harmonic_may_sit_at_nyquist(plant):
     assert f.size == 174 and f[-1] == FS / 2
     with pytest.raises(ConfigError, match=r"at or below Nyquist \(20880 Hz\), highest is 21000 Hz"):
         compensated_frequencies(ctx, 175, 120.0)
+
+
+def test_excitation_schedule_boosts_then_returns_to_the_stated_level():
+    from benchmark.algorithms.afc_unknown_plant import excitation_envelope
+    g = excitation_envelope(int(FS), FS, 30.0, 0.25, 0.5)
+    k_hold, k_mid, k_end = int(0.25 * FS), int(0.5 * FS), int(0.75 * FS)
+    assert np.all(g[:k_hold] == 30.0) and np.all(g[k_end:] == 1.0)
+    assert g[k_mid] == pytest.approx(15.5, abs=1e-9)                 # half-way down the half-cosine
+    assert np.all(np.diff(g[k_hold:k_end + 1]) <= 0.0)
+    f = 120.0 * np.arange(1, 59)
+    n = 2 * 348 * 40
+    flat = excitation_record("multisine", 1e-10, f, FS, n, np.random.default_rng(0))
+    boosted = excitation_record("multisine", 1e-10, f, FS, n, np.random.default_rng(0), boost=30.0,
+                                hold_s=0.1, decay_s=0.1)
+    assert np.array_equal(flat, excitation_record("multisine", 1e-10, f, FS, n, np.random.default_rng(0),
+                                                  boost=1.0, hold_s=5.0, decay_s=5.0))    # boost 1: unchanged
+    assert np.std(boosted[:int(0.1 * FS) // 696 * 696]) == pytest.approx(30e-10, rel=1e-2)
+    tail = int(0.2 * FS)
+    assert np.array_equal(boosted[tail:], flat[tail:])                # the stated level after the taper
+
+
+def test_identification_stop_freezes_the_plant_model(plant):
+    n = int(0.3 * FS)
+    inp = loop_inputs(plant, np.zeros(n), np.zeros(n))
+    alg = AFCUnknownPlant(excitation_rms=1e-10, control_start_s=1e3, identification_stop_s=0.1)
+    simulate(plant, alg, inp)
+    info = alg.info()
+    after = info["log_k"] >= int(0.1 * FS) + 348
+    before = (info["log_k"] < int(0.1 * FS)) & (info["log_k"] > int(0.05 * FS))
+    th = np.concatenate([info["theta_a"], info["theta_b"]], axis=1)
+    assert np.all(th[after] == th[after][0]) and np.array_equal(th[after][-1],
+                                                                  np.r_[info["final_theta_a"], info["final_theta_b"]])
+    assert np.ptp(th[before], axis=0).max() > 0.0                    # it was adapting before
+    ref = AFCUnknownPlant(excitation_rms=1e-10, control_start_s=1e3)
+    simulate(plant, ref, loop_inputs(plant, np.zeros(n), np.zeros(n)))
+    k = int(np.argmax(info["log_k"] >= int(0.1 * FS))) - 1           # the last row before the stop agrees
+    np.testing.assert_array_equal(th[k], np.c_[ref.info()["theta_a"], ref.info()["theta_b"]][k])
+
+
+def test_synchronous_average_removes_the_nrro_bias_of_the_relative_fit(plant):
+    # identification only, the NRRO of hdd's rro58-nrro on, 2 s, excitation 1e-7 (1000 x Table I's
+    # level: the boosted phase of the schedule): the continuous NRRO biases the equation error,
+    # the synchronous average keeps only the excitation lines (measured 11.9 dB / 57 deg -> 2.4 / 12)
+    from benchmark.scenarios import disturbance, input_disturbance, load_suite
+    test = load_suite("hdd").test("rro58-nrro")
+    n = int(2.0 * FS)
+    p, _ = disturbance(test, FS, seed=0)
+    d = input_disturbance(test, FS, seed=0)
+    f = 120.0 * np.arange(1, 59)
+    r_true = loop_figures(plant, f)["R"]
+    err = {}
+    for avg in (False, True):
+        alg = AFCUnknownPlant(excitation_rms=1e-7, control_start_s=1e3, n_a=8, identification="comb-relative",
+                              synchronous_average=avg, average_memory=1e6)
+        simulate(plant, alg, loop_inputs(plant, p[:n], np.zeros(n), d[:n]))
+        info = alg.info()
+        d_db, d_deg = an.model_error(r_true, an.identified_response(info["final_theta_a"], info["final_theta_b"],
+                                                                    f, FS))
+        err[avg] = (np.max(np.abs(d_db)), np.max(np.abs(d_deg)))
+    assert err[True][0] < 3.0 and err[True][1] < 20.0
+    assert err[False][0] > 8.0
+
+
+def test_emphasis_shapes_the_lines_and_the_relative_prefilter_divides_it_out():
+    from benchmark.algorithms import _afc_kernels as K
+    from benchmark.algorithms.afc_unknown_plant import emphasis_gain
+    rho = np.exp(-2 * np.pi * 1000.0 / FS)
+    assert emphasis_gain([0.0], FS, 1000.0)[0] == pytest.approx(1 - rho, rel=1e-12)
+    assert emphasis_gain([FS / 2], FS, 1000.0)[0] == pytest.approx(1 + rho, rel=1e-12)
+    f = 120.0 * np.arange(1, 59)
+    n = 2 * 348 * 20
+    x = excitation_record("multisine", 1e-10, f, FS, n, np.random.default_rng(0), emphasis_hz=1000.0)
+    assert np.std(x) == pytest.approx(1e-10, rel=1e-3)
+    lines = np.r_[60.0, 0.5 * (f[:-1] + f[1:])]
+    amp = np.abs(np.fft.rfft(x))[np.round(lines * n / FS).astype(int)]
+    np.testing.assert_allclose(amp / amp[0], emphasis_gain(lines, FS, 1000.0) / emphasis_gain([60.0], FS, 1000.0),
+                               rtol=1e-6)
+    # comb-relative: W = B_hat (monic, without its delay) times (1 - rho q^-1)
+    na = 3
+    icfg = np.zeros(K.N_ICFG, dtype=np.int64)
+    icfg[K.I_NA], icfg[K.I_IDENT] = na, K.IDENT_COMB_REL
+    cfg = np.zeros(K.N_CFG)
+    cfg[K.C_FS], cfg[K.C_WMARGIN], cfg[K.C_EMPH] = FS, 0.01, rho
+    st = K.new_state(cfg, icfg, np.array([120.0]), 1, 1, np.zeros(1), 0)
+    o_w = K.vec_offsets(na)["wf"]
+    st.vec[na:2 * na] = 2.0 * np.array([1.0, -0.7, 0.1])        # 2 (1 - 0.5 q^-1)(1 - 0.2 q^-1)
+    assert K._refresh_weight(st, na, o_w)
+    np.testing.assert_allclose(st.vec[o_w:o_w + na], np.convolve([1.0, -0.7, 0.1], [1.0, -rho])[1:], rtol=1e-12)
+    with pytest.raises(ConfigError, match="excitation_emphasis_hz"):
+        AFCUnknownPlant(excitation_emphasis_hz=1000.0)           # identification 'comb'
+
+
+def test_emphasised_schedule_identifies_the_loop_with_the_nrro_on(plant):
+    # hdd's rro58-nrro, control on (Table I's alpha, beta), 3.5 s: a boost of 800 over the emphasised
+    # (f_e = 1 kHz) multisine for 3 s, identification frozen at 3 s, the taper back to 1e-10 by 3.5 s
+    # (measured worst of 58: 1.7 dB / 9 deg, as the 14 s row; the default comb n_a = 5: 38.4 dB)
+    from benchmark.scenarios import disturbance, input_disturbance, load_suite
+    test = load_suite("hdd").test("rro58-nrro")
+    n = int(3.5 * FS)
+    p, _ = disturbance(test, FS, seed=0)
+    d = input_disturbance(test, FS, seed=0)
+    alg = AFCUnknownPlant(excitation_rms=1e-10, n_a=8, identification="comb-relative", synchronous_average=True,
+                          average_memory=1e6, weight_margin=0.003, excitation_emphasis_hz=1000.0,
+                          excitation_boost=800.0, excitation_hold_s=3.0, excitation_decay_s=0.5,
+                          identification_stop_s=3.0)
+    r = simulate(plant, alg, loop_inputs(plant, p[:n], np.zeros(n), d[:n]))
+    info = alg.info()
+    f = 120.0 * np.arange(1, 59)
+    d_db, d_deg = an.model_error(loop_figures(plant, f)["R"],
+                                 an.identified_response(info["final_theta_a"], info["final_theta_b"], f, FS))
+    assert np.max(np.abs(d_db)) < 2.5 and np.max(np.abs(d_deg)) < 15.0
+    pes = np.sqrt(np.mean(r.y[int(0.5 * FS):int(3.0 * FS)] ** 2))
+    assert 20e-9 < pes < 40e-9                                         # the strong excitation's cost (29 nm)
+
+
+def test_control_rescale_is_the_faster_rule_from_its_time_on(plant):
+    inp, y_ol = rro_inputs(plant, 5, 1.0)
+    fast = simulate(plant, AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5, **FAST), inp).y
+    # Table I's alpha, beta rescaled by 10 from the first sample: the FAST rule (alpha 4e-4, 1 - beta 2e-6)
+    resc = simulate(plant, AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5, control_rescale_s=1e-9,
+                                           control_rescale_factor=10.0), inp).y
+    np.testing.assert_allclose(resc, fast, rtol=0, atol=1e-9 * np.max(np.abs(fast)))
+    slow = simulate(plant, AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5), inp).y
+    late = simulate(plant, AFCUnknownPlant(excitation_rms=1e-10, n_harmonics=5, control_rescale_s=0.5,
+                                           control_rescale_factor=10.0), inp).y
+    k = int(0.5 * FS)
+    assert np.array_equal(late[:k + 1], slow[:k + 1]) and not np.array_equal(late, slow)
+    att = harmonic_attenuation_db(y_ol, late, FS, 120.0, np.arange(1, 6), (0.75, 1.0))
+    att_slow = harmonic_attenuation_db(y_ol, slow, FS, 120.0, np.arange(1, 6), (0.75, 1.0))
+    assert np.all(att > 45.5) and np.all(att_slow < 13.0)   # measured 46.1-46.2 (the theory 46.06) and 11.5-11.9 dB
+    with pytest.raises(ConfigError, match="control_rescale_factor"):
+        AFCUnknownPlant(control_rescale_s=1.0, control_rescale_factor=100.0, alpha=0.02)

@@ -77,12 +77,13 @@ __all__ = ["AFCState", "afc_step", "schur_stable", "new_state"]
 
 # cfg (float parameters)
 C_ALPHA, C_BETA, C_G1_POW, C_G1_FLOOR, C_G2_0, C_G2_K, C_G2_POW, C_G2_FLOOR, C_BFLOOR, C_FS, \
-    C_AMARGIN, C_AVG_FLOOR, C_WMARGIN = range(13)
-N_CFG = 13
+    C_AMARGIN, C_AVG_FLOOR, C_WMARGIN, C_EMPH, C_ALPHA_2, C_BETA_2 = range(16)
+N_CFG = 16
 # icfg (integer parameters)
 I_WARMUP, I_START, I_LOG, I_RESYNC, I_INV_INTERVAL, I_MODE, I_PROJECT, I_NCTRL, I_IDENT, \
-    I_PERIOD, I_NA, I_CHECK_INTERVAL, I_W_INTERVAL = range(13)
-N_ICFG = 13
+    I_PERIOD, I_NA, I_CHECK_INTERVAL, I_W_INTERVAL, I_ID_STOP, I_AVG, I_RESCALE = range(16)
+N_ICFG = 16
+NEVER = 2 ** 62                   # I_ID_STOP of an identification that never stops
 MODE_OFF, MODE_ADAPT, MODE_REPLAY = 0, 1, 2
 IDENT_SEED, IDENT_COMB, IDENT_AVERAGED, IDENT_COMB_OE, IDENT_COMB_REL = 0, 1, 2, 3, 4
 # cnt (integer counters)
@@ -207,6 +208,8 @@ def _refresh_weight(st, na, o_w):
     matters: roots outside the unit circle are reflected to ``1 / conj(z)`` and every root is
     pulled radially to at most ``1 - C_WMARGIN`` (a stable ``1/W``); ``W`` is then made monic,
     ``W = 1 + w_1 q^-1 + ... + w_m q^-m`` with ``w`` in ``vec[o_w:o_w+na]`` (``m = n_A`` or ``n_A - 1``).
+    With ``C_EMPH = rho > 0`` (``IDENT_COMB_REL`` only) ``W`` is multiplied by ``1 - rho q^-1``, the
+    emphasis of the excitation's spectrum, so the fit weighs every line as with a flat excitation.
     """
     vec = st.vec
     rel = st.icfg[I_IDENT] == IDENT_COMB_REL
@@ -231,7 +234,8 @@ def _refresh_weight(st, na, o_w):
             return False
     roots = np.roots(c)
     rmax = 1.0 - st.cfg[C_WMARGIN]
-    w = np.zeros(m + 1, dtype=np.complex128)
+    rho = st.cfg[C_EMPH]
+    w = np.zeros(m + 2, dtype=np.complex128)
     w[0] = 1.0
     for j in range(m):
         z = roots[j]
@@ -243,6 +247,10 @@ def _refresh_weight(st, na, o_w):
             z = z * (rmax / r)
         for i in range(j + 1, 0, -1):        # (1 - z q^-1) times the product so far
             w[i] = w[i] - z * w[i - 1]
+    if rho > 0.0 and m < na:
+        m += 1                               # the excitation's emphasis (1 - rho q^-1) compensated
+        for i in range(m, 0, -1):
+            w[i] = w[i] - rho * w[i - 1]
     for i in range(na):
         vec[o_w + i] = w[i + 1].real if i < m else 0.0
     return True
@@ -411,8 +419,10 @@ def afc_step(st, k, y, u_prev):
     sc[S_EPS2] += eps * eps
     sc[S_NEPS] += 1.0
     u = st.exc[k % st.exc.size]
-    # plant parameters (22)
-    if icfg[I_IDENT] == IDENT_SEED:
+    # plant parameters (22), until I_ID_STOP (then theta_A, theta_B are frozen)
+    if k >= icfg[I_ID_STOP]:
+        pass
+    elif icfg[I_IDENT] == IDENT_SEED:
         _rls(vec, st.mats, cnt, cfg, icfg[I_WARMUP], o_phi, eps, na, o_pphi)
     else:
         ring = st.ring
@@ -421,7 +431,7 @@ def afc_step(st, k, y, u_prev):
         jp = (j2 + period) % (2 * period)           # k - P on the 2P ring
         a_in = u + ua                               # everything injected at the plant input
         ident = icfg[I_IDENT]
-        if ident != IDENT_AVERAGED:
+        if icfg[I_AVG] == 0:
             du = a_in - ring[1, jp]
             ring[1, j2] = a_in
             j = k % period
@@ -479,6 +489,9 @@ def afc_step(st, k, y, u_prev):
     if control:
         alpha = cfg[C_ALPHA]
         beta = cfg[C_BETA]
+        if k >= icfg[I_RESCALE]:             # the rescaled rule: the same alpha / (1 - beta), another notch width
+            alpha = cfg[C_ALPHA_2]
+            beta = cfg[C_BETA_2]
         for h in range(nc):
             c = harm[H_C, h]
             s = harm[H_S, h]

@@ -41,6 +41,20 @@ What differs from the equations as printed, and why (each selectable):
   ``theta_M``: the plant model is then pulled far off by the runout (20 dB on the HDD,
   ``tests/test_afc_unknown_plant.py``). ``"averaged"``: the same on a synchronous average of
   ``e`` and ``a`` over two periods (noise averaged down; multisine excitation only).
+* with the NRRO on (suite ``hdd``, ``rro58-nrro``) every form above is biased 33-46 dB off: the
+  equation error sees the continuous NRRO spectrum against the excitation's lines. Options (all off
+  by default): ``synchronous_average`` runs ``comb`` / ``comb-oe`` / ``comb-relative`` on the
+  two-period synchronous averages (only the excitation lines are left; ``average_memory = 1e6``: a
+  plain mean); ``excitation_boost`` / ``excitation_hold_s`` / ``excitation_decay_s`` a strong early
+  excitation tapered back to ``excitation_rms`` (:func:`excitation_envelope`);
+  ``excitation_emphasis_hz`` lines times ``|1 - rho exp(-j w)|`` (:func:`emphasis_gain`), divided out
+  of the ``comb-relative`` fit by its prefilter; ``identification_stop_s`` freezes ``theta_A,
+  theta_B``; ``control_rescale_s`` / ``control_rescale_factor`` scale ``alpha`` and ``1 - beta``
+  together from that time (the same steady state, another notch width). With ``n_a = 8``,
+  ``comb-relative``, the average, ``weight_margin = 0.003``, ``excitation_emphasis_hz = 1000``, a
+  boost of 800 held 3 s, a 0.5 s taper and the stop at 3 s the worst model error over the 58
+  harmonics is 1.7 / 2.5 / 1.2 dB, 5-10 deg on RT / LT / HT (the default 38.4 dB on RT), at the cost
+  of 28-32 nm RMS of PES during the strong excitation (README).
 * ``inverse_interval``, ``a_check_interval`` (default 8): ``D_B^-1`` and the stability test of
   ``A_hat`` are refreshed every 8 samples (0.19 ms at 41.76 kHz) for speed; 1 gives (24) and the
   projection test sample by sample.
@@ -164,29 +178,78 @@ def modelled_frequencies(compensated_hz: np.ndarray, fs: float, fundamental_hz: 
     return np.concatenate([f, np.array(extra, dtype=float)])
 
 
+def excitation_envelope(n: int, fs: float, boost: float, hold_s: float, decay_s: float) -> np.ndarray:
+    """Amplitude schedule of the excitation: ``boost`` until ``hold_s``, then down to 1 over ``decay_s``.
+
+    ``g(t) = boost`` for ``t < hold_s``, ``1 + (boost - 1) (1 + cos(pi (t - hold_s) / decay_s)) / 2``
+    on ``[hold_s, hold_s + decay_s)`` (a half-cosine taper, no step) and exactly 1 afterwards, so
+    the steady state is the level ``excitation_rms`` states and a multisine is again periodic there.
+
+    Parameters
+    ----------
+    n : int
+        Samples.
+    fs : float
+        Sampling rate in Hz.
+    boost : float
+        Amplitude factor of the early excitation (1: constant level).
+    hold_s, decay_s : float
+        Duration of the boosted level and of the taper, in s.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``g(k / fs)``, ``k = 0 .. n-1``.
+    """
+    t = np.arange(n) / fs
+    g = np.ones(n)
+    g[t < hold_s] = boost
+    if decay_s > 0.0:
+        x = (t - hold_s) / decay_s
+        taper = (x >= 0.0) & (x < 1.0)
+        g[taper] = 1.0 + (boost - 1.0) * 0.5 * (1.0 + np.cos(np.pi * x[taper]))
+    return g
+
+
+def emphasis_gain(f_hz, fs: float, emphasis_hz: float) -> np.ndarray:
+    """``|1 - rho exp(-j 2 pi f / fs)|``, ``rho = exp(-2 pi emphasis_hz / fs)``: the excitation's emphasis."""
+    rho = math.exp(-2.0 * math.pi * emphasis_hz / fs)
+    return np.abs(1.0 - rho * np.exp(-2j * np.pi * np.asarray(f_hz, dtype=float) / fs))
+
+
 def excitation_record(kind: str, rms: float, freqs_hz: np.ndarray, fs: float, n: int,
-                      rng: np.random.Generator, tilt: float = 0.0, knee_hz: float = 1000.0) -> np.ndarray:
+                      rng: np.random.Generator, tilt: float = 0.0, knee_hz: float = 1000.0,
+                      boost: float = 1.0, hold_s: float = 0.0, decay_s: float = 0.0,
+                      emphasis_hz: float = 0.0) -> np.ndarray:
     """The exogenous excitation ``u(k)``, ``k = 0 .. n-1`` (plant input units).
 
     ``multisine``: sines at ``f_1 / 2`` and the midpoints of consecutive compensated
     frequencies with amplitudes proportional to ``max(1, f / knee_hz) ** tilt`` (``tilt = 0``:
     equal amplitudes ``rms sqrt(2 / m)``), scaled to the RMS ``rms``, Schroeder phases
-    ``-pi j (j - 1) / m`` (low crest factor); ``white``: Gaussian of std ``rms``.
+    ``-pi j (j - 1) / m`` (low crest factor), and with ``emphasis_hz > 0`` also proportional to
+    ``|1 - rho exp(-j w)|``, ``rho = exp(-2 pi emphasis_hz / fs)`` (a first-order emphasis of the
+    high band, rising as ``f / emphasis_hz`` above it; ``comb-relative`` divides it out of its fit);
+    ``white``: Gaussian of std ``rms``. With
+    ``boost != 1`` either is multiplied by :func:`excitation_envelope` (``boost`` times the level
+    until ``hold_s``, back to ``rms`` over ``decay_s``).
     """
     if kind == "none" or rms == 0.0 or n == 0:
         return np.zeros(max(n, 1))
     if kind == "white":
-        return rms * rng.standard_normal(n)
+        out = rms * rng.standard_normal(n)
+        return out if boost == 1.0 else out * excitation_envelope(n, fs, boost, hold_s, decay_s)
     f = np.sort(np.asarray(freqs_hz, dtype=float))
     lines = np.concatenate([[f[0] / 2], 0.5 * (f[:-1] + f[1:])])
     m = lines.size
     shape = np.maximum(1.0, lines / knee_hz) ** tilt
+    if emphasis_hz > 0.0:
+        shape = shape * emphasis_gain(lines, fs, emphasis_hz)
     amps = rms * math.sqrt(2.0) * shape / math.sqrt(np.sum(shape ** 2))
     t = np.arange(n) / fs
     out = np.zeros(n)
     for j, (fj, aj) in enumerate(zip(lines, amps), start=1):
         out += aj * np.sin(2 * np.pi * fj * t - np.pi * j * (j - 1) / m)
-    return out
+    return out if boost == 1.0 else out * excitation_envelope(n, fs, boost, hold_s, decay_s)
 
 
 def feedforward_waveform(freqs_hz, re, im, fs: float, n: int, start: int = 0) -> np.ndarray:
@@ -248,6 +311,14 @@ class AFCUnknownPlant(KernelAlgorithm):
         "excitation_rms": 0.0,
         "excitation_tilt": 0.0,
         "excitation_knee_hz": 1000.0,
+        "excitation_boost": 1.0,
+        "excitation_hold_s": 0.0,
+        "excitation_decay_s": 0.0,
+        "excitation_emphasis_hz": 0.0,
+        "identification_stop_s": 0.0,
+        "synchronous_average": False,
+        "control_rescale_s": 0.0,
+        "control_rescale_factor": 1.0,
         "gamma1_power": 1.0,
         "gamma1_floor": 0.0,
         "gamma2_0": 0.5,
@@ -292,6 +363,22 @@ class AFCUnknownPlant(KernelAlgorithm):
         "excitation_tilt": Param("multisine line amplitudes grow as (f / excitation_knee_hz)^tilt above the "
                                  "knee (rough prior of a VCM's 1/f^2 roll-off; 0: flat)", "", 0.0, 4.0),
         "excitation_knee_hz": Param("knee of the excitation tilt", "Hz", 0.0, open_low=True),
+        "excitation_boost": Param("amplitude factor of the early excitation: boost x excitation_rms until "
+                                  "excitation_hold_s, back to excitation_rms over excitation_decay_s "
+                                  "(1: constant level)", "", 1.0, 1e6),
+        "excitation_hold_s": Param("duration of the boosted excitation", "s", 0.0),
+        "excitation_decay_s": Param("half-cosine taper from the boosted level to excitation_rms", "s", 0.0),
+        "synchronous_average": Param("comb / comb-oe / comb-relative on e and a averaged synchronously over "
+                                     "2 periods, as 'averaged' (multisine excitation)"),
+        "excitation_emphasis_hz": Param("multisine line amplitudes times |1 - rho exp(-j w)|, rho = exp(-2 pi "
+                                        "f_e / fs): more power where the loop's response is small, divided "
+                                        "out of the comb-relative fit (0: off; comb-relative only)", "Hz", 0.0),
+        "control_rescale_s": Param("time from which the control rule (24) runs with alpha and 1 - beta times "
+                                   "control_rescale_factor (the same steady state (1 - beta)/(1 - beta + alpha); "
+                                   "> 1: a wider notch at each harmonic; 0: never)", "s", 0.0),
+        "control_rescale_factor": Param("factor on alpha and 1 - beta from control_rescale_s on", "", 0.0, 100.0,
+                                        open_low=True),
+        "identification_stop_s": Param("time theta_A, theta_B are frozen (0: identified throughout)", "s", 0.0),
         "gamma1_power": Param("gamma_1(k) = (k+1)^-p of the plant-parameter update (1: RLS)", "", 0.0, 1.0,
                               open_low=True),
         "gamma1_floor": Param("lower bound of gamma_1 (0: decreasing to zero)", "", 0.0, 1.0, open_high=True),
@@ -323,6 +410,20 @@ class AFCUnknownPlant(KernelAlgorithm):
             raise ConfigError(f"algorithm {self.name}", "alpha",
                               f"0 < alpha << beta < 1 (eq. 25), got alpha = {self.params['alpha']:g}, "
                               f"beta = {self.params['beta']:g}")
+        f = self.params["control_rescale_factor"]
+        a2, b2 = self.params["alpha"] * f, 1.0 - (1.0 - self.params["beta"]) * f
+        if self.params["control_rescale_s"] > 0 and not 0.0 < a2 < b2 < 1.0:
+            raise ConfigError(f"algorithm {self.name}", "control_rescale_factor",
+                              f"0 < alpha f << 1 - (1 - beta) f < 1 (eq. 25 for the rescaled rule), got alpha f = "
+                              f"{a2:g}, 1 - (1 - beta) f = {b2:g}")
+        if self.params["excitation_emphasis_hz"] > 0 and self.params["identification"] != "comb-relative":
+            raise ConfigError(f"algorithm {self.name}", "excitation_emphasis_hz",
+                              "identification 'comb-relative' (its prefilter divides the emphasis out), got "
+                              f"'{self.params['identification']}'")
+        if self.params["synchronous_average"] and self.params["identification"] == "seed":
+            raise ConfigError(f"algorithm {self.name}", "synchronous_average",
+                              "identification 'comb', 'comb-oe' or 'comb-relative' (the average is over the "
+                              "period-differenced signals), got 'seed'")
 
     def build(self, context: LoopContext):
         p = self.params
@@ -366,12 +467,19 @@ class AFCUnknownPlant(KernelAlgorithm):
         icfg[K.I_INV_INTERVAL] = p["inverse_interval"]
         icfg[K.I_CHECK_INTERVAL] = p["a_check_interval"]
         icfg[K.I_W_INTERVAL] = p["weight_interval"]
+        icfg[K.I_RESCALE] = int(round(p["control_rescale_s"] * fs)) if p["control_rescale_s"] > 0 else K.NEVER
+        cfg[K.C_ALPHA_2] = p["alpha"] * p["control_rescale_factor"]
+        cfg[K.C_BETA_2] = 1.0 - (1.0 - p["beta"]) * p["control_rescale_factor"]
+        icfg[K.I_ID_STOP] = int(round(p["identification_stop_s"] * fs)) if p["identification_stop_s"] > 0 else K.NEVER
         cfg[K.C_WMARGIN] = p["weight_margin"]
+        if p["excitation_emphasis_hz"] > 0:
+            cfg[K.C_EMPH] = math.exp(-2.0 * math.pi * p["excitation_emphasis_hz"] / fs)
         icfg[K.I_MODE] = mode
         icfg[K.I_PROJECT] = int(bool(p["project_a"]))
         icfg[K.I_NCTRL] = n_ctrl
         period = 1
-        if p["identification"] == "averaged" and p["excitation"] != "multisine" and mode == K.MODE_ADAPT:
+        averaged = p["identification"] == "averaged" or bool(p["synchronous_average"])
+        if averaged and p["excitation"] != "multisine" and mode == K.MODE_ADAPT:
             raise ConfigError(f"algorithm {self.name}", "identification",
                               "'comb' or 'seed' with a white excitation ('averaged' needs the multisine, "
                               "periodic over two revolutions)")
@@ -385,6 +493,7 @@ class AFCUnknownPlant(KernelAlgorithm):
                                   f"fs / f0 an integer, got fs / f0 = {fs / f0:.6g}")
             icfg[K.I_IDENT] = _IDENT_CODES[p["identification"]]
         icfg[K.I_PERIOD] = period
+        icfg[K.I_AVG] = int(averaged)
         icfg[K.I_NA] = na
         xd = np.stack([re, im]) if mode == K.MODE_REPLAY else None
         exc = np.zeros(1)
@@ -396,7 +505,9 @@ class AFCUnknownPlant(KernelAlgorithm):
                     if float(p["fundamental_hz"]) == 0.0 and len(context.harmonics_hz) else freqs[:n_ctrl])
             exc = excitation_record(p["excitation"], float(p["excitation_rms"]), grid, fs,
                                     int(context.n_samples), rng, float(p["excitation_tilt"]),
-                                    float(p["excitation_knee_hz"]))
+                                    float(p["excitation_knee_hz"]), float(p["excitation_boost"]),
+                                    float(p["excitation_hold_s"]), float(p["excitation_decay_s"]),
+                                    float(p["excitation_emphasis_hz"]))
         self.freqs_hz = freqs[:n_ctrl]
         state = K.new_state(cfg, icfg, freqs, n_ctrl, period, exc, n_log, xd)
         return K.afc_step, state
