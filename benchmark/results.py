@@ -14,6 +14,7 @@ never leaves a half-written table and a rerun resumes from the rows present.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -98,9 +99,19 @@ def write_json(path: Path, data) -> None:
     atomic_write_text(path, json.dumps(_plain(data), indent=2, sort_keys=True, allow_nan=False) + "\n")
 
 
+SLUG_MAX = 120
+"""Longest slug kept whole; a longer one (a label with many ``--param`` settings) is cut and
+suffixed with a digest of the whole, so that a file name stays under the file systems' 255 bytes."""
+
+
 def slug(text: str) -> str:
-    """File-name-safe form of an algorithm label or test id."""
-    return re.sub(r"[^A-Za-z0-9._=-]+", "_", text).strip("_") or "_"
+    """File-name-safe form of an algorithm label or test id (at most :data:`SLUG_MAX` + 13
+    characters: a longer one is its first ``SLUG_MAX`` characters, ``-`` and 12 hex digits of the
+    SHA-1 of the text, distinct for distinct texts)."""
+    out = re.sub(r"[^A-Za-z0-9._=-]+", "_", text).strip("_") or "_"
+    if len(out) > SLUG_MAX:
+        out = f"{out[:SLUG_MAX]}-{hashlib.sha1(text.encode()).hexdigest()[:12]}"
+    return out
 
 
 _METRIC_ORDER = ("ga_db", "ga_noise_only_db", "da_min_db", "da_", "ma_db", "ma_hz", "t_ratio",

@@ -81,6 +81,27 @@ def test_error_rows_do_not_sink_the_sweep(tmp_path, plant, gain_algorithm):
     assert "diverged" in tr.row["error"]
 
 
+def test_a_label_longer_than_a_file_name_is_stored_and_resumed(tmp_path, plant):
+    """Many --param settings make a label longer than a file name (255 bytes): its rows are
+    written under a cut name plus a digest and reused by the next run."""
+    from benchmark.results import SLUG_MAX, slug
+
+    params = {"tau_s": 0.15000000000000002, "leak_tau_s": 50.000000000000007, "min_sep_hz": 3.0000000000000004,
+              "off_decay_s": 0.10000000000000002, "detect_ratio": 0.50000000000000011, "n": 2,
+              "afc_start_s": 1.0000000000000002e-12, "init_hz": [60.000000000000007, 80.000000000000014],
+              "adapt": True, "harmonics": True}
+    choice = AlgorithmChoice("afc", params)
+    assert len(choice.label) > 255
+    name = slug(choice.label)
+    assert len(name) == SLUG_MAX + 13 and name != slug(choice.label + "x") and slug("afc[n=2]") == "afc_n=2"
+    suite = short_suite()
+    first = run_suite(suite, [choice], plant=plant, out=tmp_path, progress=None, tests=["step-70"])
+    assert (first["error"] == "").all() and first["ga_db"].iloc[0] > 10   # a real run (afc on a 70 Hz step)
+    assert (tmp_path / "short" / "runs" / name / "step-70.json").is_file()
+    again = run_suite(suite, [choice], plant=plant, out=tmp_path, progress=None, tests=["step-70"])
+    assert again["computed_at"].iloc[0] == first["computed_at"].iloc[0]   # reused, not recomputed
+
+
 def test_static_gain_is_scored(tmp_path, plant, gain_algorithm):
     frame = run_suite(short_suite(), [AlgorithmChoice("test-gain", {"g": 0.5})], plant=plant,
                       out=tmp_path, progress=None, config=RunConfig(compiled=False))
