@@ -60,12 +60,21 @@ run-robustness: $(STAMP)
 # (n_a = 8: the 6.1/6.5 kHz modes that n_A = 5 cannot fit), and that model fitted in relative error
 # (identification = comb-relative: the comb fit weighted by 1/|B_hat|); the rows merge into $(OUT)/hdd
 # (summary.csv, summary.md, published.md with the seed's numbers beside the measured ones).
+# Setting S of the README's HDD section: the identification that stays within 3 dB / 20 deg with the
+# broadband disturbances on (n_a = 8, relative weighting on synchronous averages, 3 s of strong
+# high-tilted excitation, then identification frozen); Table I's alpha and beta.
+HDD_S := --param n_a=8 --param identification=comb-relative --param synchronous_average=true \
+	--param average_memory=1e6 --param weight_margin=0.003 --param excitation_emphasis_hz=1000 \
+	--param excitation_boost=800 --param excitation_hold_s=3 --param excitation_decay_s=0.5 \
+	--param identification_stop_s=3
+
 run-hdd: $(STAMP)
 	@set -e; for plant in $(HDD_CASES); do \
 	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant --plant $$plant --out $(OUT) $(RUN_ARGS); \
 	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant --param n_a=8 --plant $$plant --out $(OUT) $(RUN_ARGS); \
 	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant --param n_a=8 --param identification=comb-relative \
 	    --plant $$plant --out $(OUT) $(RUN_ARGS); \
+	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant $(HDD_S) --plant $$plant --out $(OUT) $(RUN_ARGS); \
 	done
 
 # The quick HDD suite (3 s, fast gains) on the three plant cases, for the thresholds (about 30 s).
