@@ -6,7 +6,7 @@ One interface, three implementations:
 * :class:`PoolExecutor` (``--workers N``, the default of the command line with N the number
   of cores): a local pool of N worker processes (``multiprocessing`` forkserver on Linux);
 * :class:`DaskExecutor` (``--scheduler tcp://HOST:PORT`` or ``--scheduler local``): the tasks
-  go to a Dask distributed cluster (an existing one, or a ``LocalCluster`` started for the
+  go to a Dask distributed cluster (an existing one, or a local one started for the
   sweep and stopped after it).
 
 An executor only computes: ``fn(context, task)`` for every task, the results streamed back
@@ -403,14 +403,33 @@ class PoolExecutor:
         self._shutdown()
 
 
+def _local_cluster(n: int, local_cluster):
+    """A Dask cluster of ``n`` single-threaded worker processes on this machine, its scheduler in
+    a process of its own (``SubprocessCluster``: in the calling process, as ``LocalCluster`` puts
+    it, the scheduler's event loop shares the sweep's interpreter lock; on the 40-run bench
+    workload that cost +20 % over the pool against +5 %). ``LocalCluster`` where the former is
+    not available (Windows, an older ``distributed``)."""
+    try:
+        from distributed.deploy.subprocess import SubprocessCluster
+    except ImportError:  # pragma: no cover - distributed < 2023.2
+        SubprocessCluster = None
+    if SubprocessCluster is not None and os.name != "nt":
+        return SubprocessCluster(n_workers=n, threads_per_worker=1, dashboard_address=None,
+                                 worker_class="distributed.Worker", silence_logs=40,
+                                 worker_kwargs={"dashboard": False})
+    return local_cluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                         silence_logs=40)
+
+
 class DaskExecutor:
     """Tasks sent to a Dask distributed cluster.
 
     Parameters
     ----------
     address : str
-        ``tcp://HOST:PORT`` of a running scheduler, or ``local`` for a ``LocalCluster`` of
-        ``workers`` single-threaded worker processes (stopped by :meth:`close`).
+        ``tcp://HOST:PORT`` of a running scheduler, or ``local`` for a cluster of ``workers``
+        single-threaded worker processes and a scheduler process on this machine
+        (:func:`_local_cluster`; stopped by :meth:`close`).
     workers : int, optional
         Workers of the local cluster (default: the number of cores).
     max_chunk : int
@@ -432,9 +451,9 @@ class DaskExecutor:
         try:
             if address == "local":
                 n = workers or default_workers()
-                self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                             dashboard_address=None, silence_logs=40)
+                self._cluster = _local_cluster(n, LocalCluster)
                 self.client = Client(self._cluster, timeout=timeout)
+                self.client.wait_for_workers(n, timeout=max(timeout, 60.0))   # they start in parallel
             elif address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
                 self.client = Client(address, timeout=timeout)
             else:

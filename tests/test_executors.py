@@ -203,6 +203,23 @@ def test_dask_cluster_loses_a_worker_every_row_once_then_resumes(tmp_path, plant
             _stop(proc)
 
 
+def test_dask_local_cluster_rows_identical_and_stopped_on_close(tmp_path, plant, reference):
+    """``--scheduler local``: a scheduler process and two worker processes of this machine."""
+    pytest.importorskip("distributed")
+    from benchmark.executors import DaskExecutor
+
+    executor = DaskExecutor("local", 2)
+    try:
+        info = executor.client.scheduler_info()
+        assert len(info["workers"]) == 2 and executor.workers == 2
+        frame = run_suite(short_suite(), ALGORITHMS, plant=plant, out=tmp_path, config=CONFIG, progress=None,
+                          executor=executor)
+    finally:
+        executor.close()
+    _same_rows(reference[0], frame)
+    assert executor.client.status in ("closed", "closing")
+
+
 def _die_once(marker, task):
     """Kill the worker process on the first call that finds no marker file (tests only)."""
     if task == 3 and not os.path.exists(marker):
