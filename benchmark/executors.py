@@ -24,7 +24,8 @@ its token; Dask: scattered to every worker).
 
 A task that raised in a worker, or whose worker died, comes back as a :class:`Done` with
 ``error`` set: the runner turns it into an error row. The local pool retries the tasks of a
-broken pool once on a fresh pool; Dask reschedules the tasks of a lost worker itself.
+broken pool once on a fresh pool; Dask reschedules the tasks of a lost worker itself, and a
+chunk that still fails is sent once more.
 """
 from __future__ import annotations
 
@@ -483,21 +484,26 @@ class DaskExecutor:
         """See :class:`Executor`: the context is scattered to every worker once. The chunks come
         from a :class:`TaskQueue` in two waves: each group's first task, then, once every group
         is measured, all the others at once (the scheduler balances them; submitting chunk by
-        chunk as results come back costs a client-scheduler-worker round trip per chunk)."""
+        chunk as results come back costs a client-scheduler-worker round trip per chunk). A
+        chunk that fails (its worker lost for good, a cancelled future) is sent once more, on a
+        fresh copy of the context; failing again, its tasks are error rows."""
         from distributed import as_completed
 
-        ctx = self.client.scatter(context, broadcast=True, hash=False)
+        scattered = [self.client.scatter(context, broadcast=True, hash=False)]
         n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
         queue = TaskQueue(tasks, group, n_workers, self.max_chunk, self.chunk_s)
         futures: dict = {}
+        retried: set[int] = set()
         completed = as_completed()
+
+        def send(chunk: list) -> None:
+            future = self.client.submit(_run_chunk_dask, fn, scattered[-1], chunk, pure=False)
+            futures[future] = chunk
+            completed.add(future)
 
         def submit(every: bool) -> None:
             while queue.unprobed() if not every else len(queue):
-                chunk = queue.next_chunk()
-                future = self.client.submit(_run_chunk_dask, fn, ctx, chunk, pure=False)
-                futures[future] = chunk
-                completed.add(future)
+                send(queue.next_chunk())
 
         try:
             submit(every=False)          # the first task of every group
@@ -507,6 +513,12 @@ class DaskExecutor:
                     worker, elapsed, results = future.result()
                     queue.done(chunk, elapsed)
                 except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker after the allowed retries
+                    future.release()
+                    if id(chunk) not in retried:   # once more (a lost worker can take a task, or the
+                        retried.add(id(chunk))     # context's copy, with it): on a fresh copy of the context
+                        scattered.append(self.client.scatter(context, broadcast=True, hash=False))
+                        send(chunk)
+                        continue
                     results, worker = [(None, f"dask task failed ({_one_line(exc)})")] * len(chunk), ""
                 future.release()
                 if queue.measured() or not futures:
@@ -516,7 +528,8 @@ class DaskExecutor:
         finally:
             for future in futures:
                 future.cancel()
-            ctx.release()
+            for ctx in scattered:
+                ctx.release()
 
     def close(self) -> None:
         client = getattr(self, "client", None)
