@@ -55,7 +55,8 @@ def read_summary(path: str | Path) -> pd.DataFrame:
     if missing:
         raise ConfigError(path, missing[0], f"a summary table written by 'run' (columns {', '.join(missing)} "
                                             "missing)")
-    frame["error"] = frame["error"].fillna("").astype(str)
+    errors = frame["error"]   # an all-empty column reads back as float NaN
+    frame["error"] = errors.astype(object).where(errors.notna(), "").astype(str)
     return frame
 
 
