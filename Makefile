@@ -8,7 +8,7 @@ RUN_ARGS ?=
 
 HDD_CASES := hdd-vcm hdd-vcm-lt hdd-vcm-ht
 
-.PHONY: install run-level1 run-level2 run-level3 run-all run-wafer run-hdd run-hdd-quick run-robustness check check-algorithm test unit bench list clean report compare readme
+.PHONY: install run-level1 run-level2 run-level3 run-all run-wafer run-hdd run-hdd-quick run-hdd-check run-robustness check check-algorithm test unit bench list clean report compare readme
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -60,22 +60,22 @@ run-robustness: $(STAMP)
 # (n_a = 8: the 6.1/6.5 kHz modes that n_A = 5 cannot fit), and that model fitted in relative error
 # (identification = comb-relative: the comb fit weighted by 1/|B_hat|); the rows merge into $(OUT)/hdd
 # (summary.csv, summary.md, published.md with the seed's numbers beside the measured ones).
-# Setting S of the README's HDD section: the identification that stays within 3 dB / 20 deg with the
-# broadband disturbances on (n_a = 8, relative weighting on synchronous averages, 3 s of strong
-# high-tilted excitation, then identification frozen); Table I's alpha and beta.
-HDD_S := --param n_a=8 --param identification=comb-relative --param synchronous_average=true \
-	--param average_memory=1e6 --param weight_margin=0.003 --param excitation_emphasis_hz=1000 \
-	--param excitation_boost=800 --param excitation_hold_s=3 --param excitation_decay_s=0.5 \
-	--param identification_stop_s=3
-
+# Setting S of the README's HDD section is afc-unknown-plant-v2: the identification that stays within
+# 3 dB / 20 deg with the broadband disturbances on (n_a = 8, relative weighting on synchronous averages,
+# 3 s of strong high-emphasised excitation, then identification frozen); Table I's alpha and beta.
 run-hdd: $(STAMP)
 	@set -e; for plant in $(HDD_CASES); do \
 	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant --plant $$plant --out $(OUT) $(RUN_ARGS); \
 	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant --param n_a=8 --plant $$plant --out $(OUT) $(RUN_ARGS); \
 	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant --param n_a=8 --param identification=comb-relative \
 	    --plant $$plant --out $(OUT) $(RUN_ARGS); \
-	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant $(HDD_S) --plant $$plant --out $(OUT) $(RUN_ARGS); \
+	  $(PY) -m benchmark run hdd --algorithm afc-unknown-plant-v2 --plant $$plant --out $(OUT) $(RUN_ARGS); \
 	done
+
+# The hdd rows the thresholds check (about 30 s): afc-unknown-plant-v2 on the full 14-s tests, RRO alone
+# and with the broadband disturbances, room temperature (make run-hdd runs them on the three cases).
+run-hdd-check: $(STAMP)
+	$(PY) -m benchmark run hdd --algorithm afc-unknown-plant-v2 --plant hdd-vcm --out $(OUT) $(RUN_ARGS)
 
 # The quick HDD suite (3 s, fast gains) on the three plant cases, for the thresholds (about 30 s).
 run-hdd-quick: $(STAMP)
@@ -83,9 +83,10 @@ run-hdd-quick: $(STAMP)
 	  $(PY) -m benchmark run hdd_quick --algorithm baseline --algorithm afc-unknown-plant --plant $$plant --out $(OUT) $(RUN_ARGS); \
 	done
 
-# Regression thresholds (scenarios/thresholds.toml) on the three levels, the wafer suite and hdd_quick.
-check: run-all run-wafer run-hdd-quick
-	$(PY) -m benchmark check level1 level2 level3 wafer hdd_quick --results $(OUT)
+# Regression thresholds (scenarios/thresholds.toml) on the three levels, the wafer suite, hdd_quick and
+# the hdd rows of afc-unknown-plant-v2.
+check: run-all run-wafer run-hdd-quick run-hdd-check
+	$(PY) -m benchmark check level1 level2 level3 wafer hdd_quick hdd --results $(OUT)
 
 # The public conformance checker on one algorithm (make check-algorithm NAME=my-anf-v1), on every
 # plant it supports; exit status 1 when a check fails.

@@ -1683,7 +1683,34 @@ def harmonic_convergence_time(y_ol: ArrayLike, y_cl: ArrayLike, fs: float, funda
     return float(edges[0] + w) if bad.size == 0 else float(edges[bad[-1] + 1] + w)
 
 
-__all__ += ["harmonic_bin_floor", "line_rms", "harmonic_convergence_time"]
+def count_at_floor(attenuation_db: ArrayLike, floor_db: ArrayLike, min_attenuation_db: float,
+                   floor_margin_db: float) -> int:
+    """Harmonics attenuated by at least ``min_attenuation_db`` or to within ``floor_margin_db`` of their floor.
+
+    Parameters
+    ----------
+    attenuation_db : array_like
+        Attenuation of each harmonic, dB (open- over closed-loop amplitude).
+    floor_db : array_like
+        The attenuation the non-repeatable part allows in each harmonic's bin, dB (open-loop amplitude
+        over the NRRO's amplitude there); ``inf`` where there is none.
+    min_attenuation_db, floor_margin_db : float
+        The two criteria, dB.
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> count_at_floor([25.0, 12.0, 12.0], [30.0, 14.0, 16.0], 20.0, 3.0)
+    2
+    """
+    att, floor = np.asarray(attenuation_db, float), np.asarray(floor_db, float)
+    return int(np.sum((att >= min_attenuation_db) | (att >= floor - floor_margin_db)))
+
+
+__all__ += ["harmonic_bin_floor", "line_rms", "harmonic_convergence_time", "count_at_floor"]
 
 
 def interline_amplification_db(y_ol: ArrayLike, y_cl: ArrayLike, fs: float, fundamental_hz: float,

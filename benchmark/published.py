@@ -41,6 +41,9 @@ import pandas as pd
 from .config import data_dir
 from .config import read_toml
 from .errors import ConfigError, UnknownNameError
+from .metrics import count_at_floor
+from .plugins import PluginError
+from .registry import algorithm_class, parse_id
 from .results import atomic_write_text
 
 __all__ = ["DEFAULT_PATH", "SUITE_TABLES", "load_published", "published_comparison",
@@ -782,20 +785,27 @@ def _per_harmonic(row, prefix: str, n: int) -> list[float]:
     return [float(row.get(f"{prefix}_{h}_db", math.nan)) for h in range(1, n + 1)]
 
 
-def _over_floor_db(row, n: int) -> float:
+def _floor_prefix(row, n: int, under_algorithm: bool) -> str:
+    """The floor columns the NRRO counts use: ``harm_floor_alg`` (the algorithm's own run on the
+    non-repeatable part, when the row has it) or ``harm_floor`` (the baseline loop's)."""
+    alg = _per_harmonic(row, "harm_floor_alg", n)
+    return "harm_floor_alg" if under_algorithm and all(math.isfinite(v) for v in alg) else "harm_floor"
+
+
+def _over_floor_db(row, n: int, under_algorithm: bool = True) -> float:
     """Median over the compensated harmonics of the closed-loop amplitude over the NRRO floor, in dB
-    (the floor: the NRRO's own amplitude in that bin on the same realisation, ``harm_floor_<h>_db``;
-    0 dB when every harmonic is compensated down to it, negative where the algorithm also rejects
-    some of the NRRO within the bin)."""
-    att, floor = _per_harmonic(row, "harm_att", n), _per_harmonic(row, "harm_floor", n)
+    (the floor: the NRRO's own amplitude in that bin on the same realisation, under the algorithm
+    (``harm_floor_alg_<h>_db``) or the baseline loop (``harm_floor_<h>_db``); 0 dB when every harmonic
+    is compensated down to it, negative where the algorithm also rejects some of the NRRO within the bin)."""
+    att, floor = _per_harmonic(row, "harm_att", n), _per_harmonic(row, _floor_prefix(row, n, under_algorithm), n)
     return float(pd.Series([f - a for a, f in zip(att, floor)]).median())   # inf: no NRRO (RRO-only test)
 
 
-def _broadband_count(row, n: int) -> int:
-    """Harmonics with >= 20 dB of attenuation or within 3 dB of the attenuation the NRRO floor allows."""
-    att, floor = _per_harmonic(row, "harm_att", n), _per_harmonic(row, "harm_floor", n)
-    t = HDD_TARGETS
-    return int(sum(1 for a, f in zip(att, floor) if a >= t["bb_att_db"] or a >= f - t["bb_floor_db"]))
+def _broadband_count(row, n: int, under_algorithm: bool = True) -> int:
+    """Harmonics with >= 20 dB of attenuation or within 3 dB of the attenuation the NRRO floor allows
+    (the floor under the algorithm when the row has it, else the baseline loop's)."""
+    att, floor = _per_harmonic(row, "harm_att", n), _per_harmonic(row, _floor_prefix(row, n, under_algorithm), n)
+    return count_at_floor(att, floor, HDD_TARGETS["bb_att_db"], HDD_TARGETS["bb_floor_db"])
 
 
 def _hdd_case_lines(rows: pd.DataFrame, missing: list[str]) -> list[str]:
@@ -813,21 +823,25 @@ def _hdd_case_lines(rows: pd.DataFrame, missing: list[str]) -> list[str]:
             n = int(r.get("harm_n_compensated", 58))
             theory = r.get("harm_theory_db", math.nan)
             ratio = r.get("theta_m_ratio", math.nan) / r.get("theta_m_ratio_theory", math.nan)
+            nrro = math.isfinite(_over_floor_db(r, n))
+            # the RRO-only targets (theory, >= 40 dB, θ_M ratio, replay) are shown without a target on NRRO rows
+            rro_target = (lambda v: None) if nrro else (lambda v: v)
             lines.append("| " + " | ".join([
                 plant, test_id,
                 _cell(_num(r, "harm_att_mean_db"), theory, "{:.2f}"),
                 f"{_cell(_num(r, 'harm_att_min_db'), None, '{:.2f}')} @ {int(r['harm_att_min_h'])}",
-                _cell(_num(r, "harm_n_within_6db_theory"), n, "{:.0f}"),
-                _cell(_num(r, "harm_n_ge_40db"), n, "{:.0f}"),
-                _cell(float(_broadband_count(r, n)), n, "{:.0f}"),
+                _cell(_num(r, "harm_n_within_6db_theory"), rro_target(n), "{:.0f}"),
+                _cell(_num(r, "harm_n_ge_40db"), rro_target(n), "{:.0f}"),
+                f"{_cell(float(_broadband_count(r, n)), n, '{:.0f}')} / {_broadband_count(r, n, False)}" if nrro
+                else "- (no NRRO)",
                 f"{_cell(_num(r, 'harm_amp_max_db'), t['amp_db'], '{:.2f}')} @ {int(r.get('harm_amp_max_h', 0))}",
                 f"{r.get('halfharm_rms_cl', math.nan) * 1e9:.3f} / {r.get('halfharm_rms_ol', math.nan) * 1e9:.3f}",
                 f"{r.get('id_err_db_max', math.nan):.1f} / {r.get('id_err_deg_max', math.nan):.0f} "
                 f"({t['id_db']:g} / {t['id_deg']:g})",
                 _cell(_num(r, "id_n_within"), n, "{:.0f}"),
-                _cell(ratio, 1.0, "{:.3f}", "{:.0f} ± 0.25"),
-                f"{r.get('replay_delta_mean_db', math.nan):+.2f} / {r.get('replay_delta_max_db', math.nan):.2f} "
-                f"({t['replay_db']:g})",
+                _cell(ratio, rro_target(1.0), "{:.3f}", "{:.0f} ± 0.25"),
+                f"{r.get('replay_delta_mean_db', math.nan):+.2f} / {r.get('replay_delta_max_db', math.nan):.2f}"
+                + ("" if nrro else f" ({t['replay_db']:g})"),
                 _cell(_num(r, "harm_conv_s"), None, "{:.2f}"),
                 _cell(_num(r, "us_per_sample"), None, "{:.3f}"),
                 f"{r.get('rro3s_cl', math.nan) * 1e9:.3f} / {r.get('rro3s_ol', math.nan) * 1e9:.3f}",
@@ -836,9 +850,29 @@ def _hdd_case_lines(rows: pd.DataFrame, missing: list[str]) -> list[str]:
                 (f"{_cell(_num(r, 'interline_amp_max_db'), t['amp_db'], '{:.2f}')} @ "
                  f"{r.get('interline_amp_max_hz', math.nan):.0f}") if _num(r, "interline_amp_max_db") is not None
                 else "-",
-                f"{_over_floor_db(r, n):+.1f}" if math.isfinite(_over_floor_db(r, n)) else "- (no NRRO)",
+                (f"{_over_floor_db(r, n):+.1f} / {_over_floor_db(r, n, False):+.1f}"
+                 if math.isfinite(_over_floor_db(r, n)) else "- (no NRRO)"),
+                (f"{_cell(_num(r, 'harm_rro_att_min_db'), None, '{:.1f}')} @ "
+                 f"{int(r['harm_rro_att_min_h'])}") if _num(r, "harm_rro_att_min_db") is not None else "-",
             ]) + " |")
     return lines
+
+
+def _family(name: str) -> str:
+    try:
+        return parse_id(name)[0]
+    except PluginError:   # not an algorithm id (a plugin's odd name): its own family
+        return name
+
+
+def _algorithm_summary(label: str) -> str:
+    """The registered summary of a versioned id such as ``afc-unknown-plant-v2`` (labels with parameters: none)."""
+    if "[" in label or _family(label) == label:
+        return ""
+    try:
+        return str(getattr(algorithm_class(label), "summary", ""))
+    except UnknownNameError:
+        return ""
 
 
 def hdd_comparison(frame: pd.DataFrame, algorithm: str = "afc-unknown-plant", path: Path | str | None = None) -> str:
@@ -852,7 +886,9 @@ def hdd_comparison(frame: pd.DataFrame, algorithm: str = "afc-unknown-plant", pa
              "240 revolutions), one row per plant case (room temperature `hdd-vcm`, low `hdd-vcm-lt`, high "
              "`hdd-vcm-ht`) and test (`rro58`: RRO only; `rro58-nrro`: with fan vibration, rotational "
              "vibration and measurement noise).", ""]
-    rows = frame[(frame["algorithm"] == algorithm) & (frame["error"].fillna("").astype(str) == "")]
+    family = parse_id(algorithm)[0]
+    same_family = frame["algorithm"].astype(str).map(lambda name: _family(name) == family)
+    rows = frame[same_family & (frame["error"].fillna("").astype(str) == "")]
     main = rows[rows["algorithm_label"] == algorithm]
     params = json.loads(main.iloc[0]["params"]) if len(main) else {}
     lines += ["## Table I (hyper-parameters)", "", "| parameter | measured run | seed |", "|---|---|---|"]
@@ -866,29 +902,40 @@ def hdd_comparison(frame: pd.DataFrame, algorithm: str = "afc-unknown-plant", pa
     lines += [f"| {d['name']} | `{d['formula']}` | {d['value']:.6g} |" for d in pub["derived"]]
     lines.append("")
     header = ["plant", "test", "harm. att. mean (dB)", "harm. att. min (dB) @ h", "within 6 dB of theory (of 58)",
-              ">= 40 dB (of 58)", ">= 20 dB or floor - 3 dB (of 58)", "largest amp. uncomp. (dB) @ h",
+              ">= 40 dB (of 58)", ">= 20 dB or floor - 3 dB (of 58; floor under the algorithm / baseline loop)",
+              "largest amp. uncomp. (dB) @ h",
               "excitation at PES, RMS closed / open (nm)", "B/A error max (dB / deg)", "within 3 dB & 20 deg",
               "θ_M ratio / theory", "frozen replay Δ mean / max (dB)", "convergence (s)", "us/sample",
               "RRO 3σ closed / open (nm)", "NRRO 3σ closed / open (nm)", "PSD max. amp. (dB) @ Hz",
               "broadband amp. between the lines, max (dB) @ Hz",
-              "closed-loop harmonic over NRRO floor, median (dB)"]
+              "closed-loop harmonic over NRRO floor, median (dB; under the algorithm / baseline loop)",
+              "repeatable part with the NRRO on: att. min (dB) @ h"]
     missing: list[str] = []
     labels = sorted(set(rows["algorithm_label"]) | {algorithm}, key=lambda lbl: (lbl != algorithm, lbl))
     for label in labels:
         title = ("Table I's parameters" if label == algorithm else
                  f"`{label}` (a selectable variant, not the seed's Table I)")
+        summary = _algorithm_summary(label)
+        if summary:
+            title += f": {summary}"
         lines += [f"## Per plant case: {title}", "",
-                  "Targets: within 6 dB of theory and >= 40 dB on every harmonic without NRRO; >= 20 dB or within "
-                  "3 dB of the NRRO floor with it; no amplification > 3 dB; model within 3 dB / 20 deg; θ_M ratio "
-                  "within 25 % of theory; replay within 1 dB.", "",
+                  "Targets (in parentheses in the cells): within 6 dB of theory and >= 40 dB on every harmonic, θ_M "
+                  "ratio within 25 % of theory and replay within 1 dB without NRRO (`rro58`; on `rro58-nrro` those "
+                  "cells are shown without a target: the NRRO sits in every bin); >= 20 dB or within 3 dB of the NRRO "
+                  "floor with it; no amplification > 3 dB; model within 3 dB / 20 deg.", "",
                   "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         lines += _hdd_case_lines(rows[rows["algorithm_label"] == label], missing if label == algorithm else [])
         lines.append("")
     lines += ["Columns: attenuation per harmonic by synchronous averaging (Fig. 5), theory "
               "`20 log10((1 - β + α)/(1 - β))`; the NRRO floor of a harmonic is the attenuation the non-repeatable "
               "part allows in its bin: its own amplitude there, computed on the same realisation (the fan, RV and "
-              "noise components alone through the baseline loop, same window: what they leave under any pure "
-              "feedforward such as the frozen replay; no chance element); the largest amplification is "
+              "noise components alone, same window, no chance element), under the algorithm (a second instance "
+              "of it, same parameters and seed, run on that part alone: an adaptive feedforward reacts to the "
+              "NRRO inside its notch, which moves the NRRO left in the bin; the count's target) and through the "
+              "baseline loop (what the NRRO leaves under any pure feedforward such as the frozen replay); the "
+              "repeatable part's attenuation is the two runs' difference against the open loop's RRO part (its "
+              "response to the RRO when the algorithm is linear in the disturbance, as it is once its model is "
+              "fixed); the largest amplification is "
               "over the uncompensated harmonics 59-174; the excitation's own contribution is the RMS of the PES "
               "at the half-harmonic lines where it lies (closed / open loop); B/A is the identified model against "
               "the true loop over the 58 harmonics (Fig. 3); θ_M ratio: median over the harmonics of "

@@ -116,6 +116,7 @@ class _TestData:
     y_noise: np.ndarray
     p: np.ndarray | None = None
     y_nrro: np.ndarray | None = None
+    nrro_inputs: LoopInputs | None = None
 
 
 def _prepare(plant: Plant, test: TestSpec, seed: int) -> _TestData:
@@ -123,21 +124,51 @@ def _prepare(plant: Plant, test: TestSpec, seed: int) -> _TestData:
     noise = plant.noise.sample(p.size, seed, test.test_id)
     inputs = loop_inputs(plant, p, noise, input_disturbance(test, plant.fs, p.size, seed=seed))
     noise_only = loop_inputs(plant, np.zeros(p.size), noise)
+    nrro_inputs = _non_repeatable_inputs(plant, test, seed, noise)
+    y_nrro = None if nrro_inputs is None else open_loop(plant, nrro_inputs)
     return _TestData(inputs, open_loop(plant, inputs), open_loop(plant, noise_only), np.asarray(p, float),
-                     _non_repeatable_open_loop(plant, test, seed, noise))
+                     y_nrro, nrro_inputs if y_nrro is not None and np.any(y_nrro) else None)
 
 
-def _non_repeatable_open_loop(plant: Plant, test: TestSpec, seed: int, noise: np.ndarray) -> np.ndarray | None:
-    """On a harmonic test: the baseline loop's response to the non-repeatable part alone (the test's
-    broadband components, wherever they enter, and the plant's noise; the same realisation, since a
-    component draws its noise from its own index). It is what that part leaves in each harmonic's bin
-    for a pure feedforward (a frozen replay) exactly, the floor of the harmonic metrics."""
+def _non_repeatable_inputs(plant: Plant, test: TestSpec, seed: int, noise: np.ndarray) -> LoopInputs | None:
+    """On a harmonic test: the loop inputs of the non-repeatable part alone (the test's broadband
+    components, wherever they enter, and the plant's noise; the same realisation, since a component
+    draws its noise from its own index). The baseline loop's response to them is what that part
+    leaves in each harmonic's bin for a pure feedforward (a frozen replay) exactly; the algorithm's
+    own run on them (:func:`_non_repeatable_run`) what it leaves under the algorithm."""
     from .scenarios import Broadband
     if not test.harmonic_components:
         return None
     rest = dataclasses.replace(test, components=tuple(c for c in test.components if isinstance(c, Broadband)))
     p, _ = disturbance(rest, plant.fs, noise.size, seed=seed)
-    return open_loop(plant, loop_inputs(plant, p, noise, input_disturbance(rest, plant.fs, noise.size, seed=seed)))
+    return loop_inputs(plant, p, noise, input_disturbance(rest, plant.fs, noise.size, seed=seed))
+
+
+def _non_repeatable_run(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice, data: _TestData,
+                        config: RunConfig, alg_seed: int) -> tuple[np.ndarray | None, str]:
+    """The algorithm's response to the non-repeatable part alone: new instances of it (same parameters,
+    same seed) run on that part and on no disturbance at all, the difference of the two. An adaptive
+    feedforward also reacts to the NRRO inside its notch, which moves what the NRRO leaves in each bin;
+    once its model is fixed it is linear in the disturbance, so the difference is exactly its NRRO
+    response, and for anything affine in it (a replayed feedforward, an excitation) too: the output
+    it makes with no disturbance cancels. ``(None, reason)`` when the test has no non-repeatable part
+    or a run fails (the main row is kept; the reason goes to ``nrro_run_error``)."""
+    if data.nrro_inputs is None:
+        return None, ""
+    quiet = LoopInputs(np.zeros_like(data.nrro_inputs.y_ext),
+                       None if data.nrro_inputs.d_in is None else np.zeros_like(data.nrro_inputs.d_in))
+    ys = []
+    for inputs in (data.nrro_inputs, quiet):
+        try:
+            algorithm = make_algorithm(choice.name, **effective_params(suite, choice, test))
+            result = simulate(plant, algorithm, inputs, seed=alg_seed, compiled=config.compiled,
+                              residual_bound=config.residual_bound)
+        except Exception as exc:  # noqa: BLE001 - the main run's row is kept whatever this one does
+            return None, f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        if result.diverged_at >= 0:
+            return None, f"diverged at sample {result.diverged_at}"
+        ys.append(result.y)
+    return ys[0] - ys[1], ""
 
 
 RESPONSE_POINTS = 2049
@@ -306,9 +337,13 @@ def run_test(suite: Suite, test: TestSpec, plant: Plant, choice: AlgorithmChoice
             except Exception:  # diagnostics of a broken run are best effort
                 info = {}
         row["params"] = json.dumps(algorithm.params, sort_keys=True)   # as used (build may resolve some)
+        y_nrro_cl, nrro_error = _non_repeatable_run(suite, test, plant, choice, data, config, alg_seed)
+        if data.nrro_inputs is not None:
+            row["nrro_run_error"] = nrro_error
         row.update(score_test(test, plant.fs, data.y_ol, result.y, data.y_noise, suite.specification,
                               suite.metrics, estimates_hz=info.get("freq_hz"),
-                              log_interval=int(info.get("log_interval", 1)), y_nrro=data.y_nrro))
+                              log_interval=int(info.get("log_interval", 1)), y_nrro=data.y_nrro,
+                              y_nrro_cl=y_nrro_cl))
         row["us_per_sample"] = result.us_per_sample
         row.update(_health(result, plant, config))
         row.update(_evaluate(algorithm, info, suite, test, plant, data, result, config))

@@ -109,6 +109,11 @@ class MetricSettings:
     convergence_tol_hz : float or None
         ``conv_samples``: samples from ``t_on`` after which every estimated tone stays within
         this of a tone on at ``t_off``; None: none.
+    harmonic_floor_count_db : (float, float) or None
+        ``(a, b)``: on a harmonic test with a non-repeatable part, ``harm_n_at_floor`` (and
+        ``harm_n_at_floor_baseline``) count the compensated harmonics attenuated by at least
+        ``a`` dB or to within ``b`` dB of the NRRO floor under the algorithm (the baseline
+        loop's floor); None: no count.
     """
 
     ga_window_s: float = 3.0
@@ -124,6 +129,7 @@ class MetricSettings:
     harmonic_window_s: float | None = None
     steady_state_after_on_s: float | None = None
     convergence_tol_hz: float | None = None
+    harmonic_floor_count_db: tuple[float, float] | None = None
 
     @classmethod
     def from_table(cls, table: Table) -> "MetricSettings":
@@ -158,6 +164,13 @@ class MetricSettings:
         kw["harmonic_window_s"] = table.get("harmonic_window_s", float, None, positive=True)
         kw["steady_state_after_on_s"] = table.get("steady_state_after_on_s", float, None, nonnegative=True)
         kw["convergence_tol_hz"] = table.get("convergence_tol_hz", float, None, positive=True)
+        if table.has("harmonic_floor_count_db"):
+            a, b = table.numbers("harmonic_floor_count_db", length=2)
+            if not (a > 0.0 and b >= 0.0):
+                raise table.error("harmonic_floor_count_db",
+                                  f"expected [a, b] with a > 0 dB of attenuation and a margin b >= 0 dB, "
+                                  f"got [{a:g}, {b:g}]")
+            kw["harmonic_floor_count_db"] = (a, b)
         return cls(**kw)
 
     def to_data(self) -> dict:

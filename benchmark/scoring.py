@@ -40,7 +40,12 @@ Columns by test form:
   to the test's broadband components and noise alone, the same realisation) ``floor`` is that
   record's amplitude in the bin, computed exactly over the same window (what the non-repeatable
   part leaves there under any pure feedforward, e.g. the frozen replay; an adaptive run's own
-  reaction to it within the bin is not included); ``harm_floor_est_<h>_db`` the estimate from the
+  reaction to it within the bin is not included: that is ``harm_floor_alg_<h>_db``, the floor
+  under the algorithm, from its response to the non-repeatable part alone, given by the runner
+  with ``harm_rro_att_<h>_db``, the attenuation of the repeatable part: the two runs' difference
+  against ``y_ol - y_nrro``; with the suite's ``harmonic_floor_count_db = [a, b]``,
+  ``harm_n_at_floor`` and ``harm_n_at_floor_baseline``: the harmonics attenuated by ``a`` dB or
+  to within ``b`` dB of either floor); ``harm_floor_est_<h>_db`` the estimate from the
   closed loop's neighbouring DFT bins (:func:`benchmark.metrics.harmonic_bin_floor`: its RMS
   expectation, which one noise-dominated bin exceeds by 3 dB with probability ``e^-2``);
   over the uncompensated harmonics (when the test has some): ``harm_amp_max_db`` (the largest
@@ -142,7 +147,7 @@ def _exact_attenuation(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings
     return row
 
 
-def _harmonic(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings, y_nrro=None) -> dict:
+def _harmonic(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings, y_nrro=None, y_nrro_cl=None) -> dict:
     f0, hs, unc = test.fundamental_hz, test.compensated_numbers, test.uncompensated_numbers
     window = ms.harmonic_window(test.t_off)
     att = m.harmonic_attenuation_db(y_ol, y_cl, fs, f0, hs, window)
@@ -161,6 +166,21 @@ def _harmonic(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings, y_nrro=
         extra[f"harm_att_{h}_db"] = float(a)
         extra[f"harm_floor_{h}_db"] = over(ao, fl)
         extra[f"harm_floor_est_{h}_db"] = over(ao, fe)
+    if y_nrro is not None and y_nrro_cl is not None:
+        floor_cl = m.harmonic_amplitudes(y_nrro_cl, fs, f0, hs, window)
+        rro_ol = m.harmonic_amplitudes(np.asarray(y_ol) - y_nrro, fs, f0, hs, window)
+        rro_cl = m.harmonic_amplitudes(np.asarray(y_cl) - y_nrro_cl, fs, f0, hs, window)
+        rro_att = [over(ro, rc) for ro, rc in zip(rro_ol, rro_cl)]
+        for h, fl, ra, ao in zip(hs, floor_cl, rro_att, amp_ol):
+            extra[f"harm_floor_alg_{h}_db"] = over(ao, fl)
+            extra[f"harm_rro_att_{h}_db"] = ra
+        k = int(np.argmin(rro_att))
+        extra.update(harm_rro_att_min_db=float(rro_att[k]), harm_rro_att_min_h=int(hs[k]),
+                     harm_rro_att_mean_db=float(np.mean(rro_att)))
+        if ms.harmonic_floor_count_db is not None:
+            a, b = ms.harmonic_floor_count_db
+            extra["harm_n_at_floor"] = m.count_at_floor(att, [extra[f"harm_floor_alg_{h}_db"] for h in hs], a, b)
+            extra["harm_n_at_floor_baseline"] = m.count_at_floor(att, [extra[f"harm_floor_{h}_db"] for h in hs], a, b)
     if unc:
         att_u = m.harmonic_attenuation_db(y_ol, y_cl, fs, f0, unc, window)
         k = int(np.argmin(att_u))
@@ -190,7 +210,8 @@ def _harmonic(test: TestSpec, fs: float, y_ol, y_cl, ms: MetricSettings, y_nrro=
 def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
                y_noise: np.ndarray, specification: dict | None = None,
                metrics: MetricSettings | None = None, estimates_hz: np.ndarray | None = None,
-               log_interval: int = 1, y_nrro: np.ndarray | None = None) -> dict:
+               log_interval: int = 1, y_nrro: np.ndarray | None = None,
+               y_nrro_cl: np.ndarray | None = None) -> dict:
     """All metrics of one test as a flat dict of named columns.
 
     Parameters
@@ -213,6 +234,13 @@ def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
         test's broadband components and noise, same realisation as in ``y_ol``); the
         ``harm_floor_<h>_db`` columns are then its amplitude in each harmonic's bin, otherwise
         the neighbouring-bin estimate (``harm_floor_est_<h>_db``, always given).
+    y_nrro_cl : numpy.ndarray, optional
+        With ``y_nrro``: the closed loop's response with the algorithm to that non-repeatable part
+        alone (the runner: new instances, same parameters and seed, run on that part and on no
+        disturbance, the difference of the two). Adds ``harm_floor_alg_<h>_db`` (what
+        the NRRO leaves in each bin under the algorithm itself) and ``harm_rro_att_<h>_db``, the
+        attenuation of the repeatable part, ``(y_ol - y_nrro)`` against ``(y_cl - y_nrro_cl)``,
+        with its minimum (``harm_rro_att_min_db`` at ``harm_rro_att_min_h``) and mean.
 
     Returns
     -------
@@ -256,7 +284,7 @@ def score_test(test: TestSpec, fs: float, y_ol: np.ndarray, y_cl: np.ndarray,
             row[f"max_abs_{direction}"] = m.max_abs(y_cl, fs, start, end)
         row.update(_exact_chirp(test, fs, y_cl))
     if test.harmonic_components:
-        row.update(_harmonic(test, fs, y_ol, y_cl, ms, y_nrro))
+        row.update(_harmonic(test, fs, y_ol, y_cl, ms, y_nrro, y_nrro_cl))
     if ms.convergence_tol_hz is not None and estimates_hz is not None and np.size(estimates_hz) \
             and test.da_tones_hz:
         row["conv_samples"] = m.convergence_time_samples(

@@ -5,6 +5,7 @@ Thresholds are just under the values measured on these horizons (the full 14 s s
 ``(1 - beta) / (1 - beta + alpha)`` as Table I, ten times faster.
 """
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -314,17 +315,29 @@ def test_published_table_puts_the_seed_beside_every_case():
             "replay_delta_mean_db": -0.04, "replay_delta_max_db": 3.2, "harm_conv_s": 4.0, "us_per_sample": 1.0,
             "computed_at": "2026-01-01"}
     att = {f"harm_att_{h}_db": 46.0 if h != 52 else 10.0 for h in range(1, 59)}
+    no_floor = {f"harm_floor_{h}_db": math.inf for h in range(1, 59)}
     floor = {f"harm_floor_{h}_db": 90.0 if h != 52 else 12.0 for h in range(1, 59)}
-    frame = pd.DataFrame([{**base, **att, **floor, "plant": "hdd-vcm", "test_id": "rro58",
-                           "algorithm_label": "afc-unknown-plant"}])
+    own_floor = {f"harm_floor_alg_{h}_db": 90.0 if h != 52 else 30.0 for h in range(1, 59)}
+    frame = pd.DataFrame([{**base, **att, **no_floor, "plant": "hdd-vcm", "test_id": "rro58",
+                           "algorithm_label": "afc-unknown-plant"},
+                          {**base, **att, **floor, **own_floor, "plant": "hdd-vcm", "test_id": "rro58-nrro",
+                           "algorithm_label": "afc-unknown-plant", "harm_rro_att_min_db": 41.5,
+                           "harm_rro_att_min_h": 7}])
     text = hdd_comparison(frame)
     line = next(ln for ln in text.splitlines() if ln.startswith("| hdd-vcm | rro58 |"))
     cells = [c.strip() for c in line.strip("|").split("|")]
     assert cells[2] == "46.20 (46.06)" and cells[4] == "56 (58)" and cells[5] == "57 (58)"
-    assert cells[6] == "58 (58)"           # h 52: 10 dB but within 3 dB of its 12 dB floor
-    assert cells[11] == "0.998 (1 ± 0.25)"
+    assert cells[6] == "- (no NRRO)" and cells[-2] == "- (no NRRO)" and cells[-1] == "-"
+    assert cells[11] == "0.998 (1 ± 0.25)" and cells[12] == "-0.04 / 3.20 (1)"
+    # with the NRRO: h 52 at 10 dB is within 3 dB of the baseline floor (12 dB), not of its own (30 dB);
+    # the RRO-only targets are shown without a target
+    line = next(ln for ln in text.splitlines() if ln.startswith("| hdd-vcm | rro58-nrro |"))
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[4] == "56" and cells[5] == "57" and cells[11] == "0.998" and cells[12] == "-0.04 / 3.20"
+    assert cells[6] == "57 (58) / 58"
+    assert cells[-2] == "+44.0 / +44.0" and cells[-1] == "41.5 @ 7"   # median floor - att: 90 - 46
     assert "| alpha | 4e-05 | 4e-05 |" in text and "| beta | 0.9999998 | 1-(2E-7) |" in text
-    assert "- hdd-vcm / rro58-nrro" in text and "- hdd-vcm-lt / rro58" in text and "- hdd-vcm-ht / rro58" in text
+    assert "- hdd-vcm-lt / rro58" in text and "- hdd-vcm-ht / rro58-nrro" in text
 
 
 def test_a_compensated_harmonic_may_sit_at_nyquist(plant):

@@ -113,6 +113,8 @@ EXPECTED_REFUSALS = {
     ("yk-fir", "hdd-vcm"), ("yk-fir", "hdd-vcm-lt"), ("yk-fir", "hdd-vcm-ht"),  # 58 harmonics: Q too long
     ("afc-unknown-plant", "gipsa-active-suspension"), ("afc-unknown-plant", "test-stage"),
     ("afc-unknown-plant", "wafer-stage"),                                         # no harmonic set
+    ("afc-unknown-plant-v2", "gipsa-active-suspension"), ("afc-unknown-plant-v2", "test-stage"),
+    ("afc-unknown-plant-v2", "wafer-stage"),
     ("chen2013-l1", "hdd-vcm"), ("chen2013-l1", "hdd-vcm-lt"), ("chen2013-l1", "hdd-vcm-ht"),
     ("chen2013-l1", "test-stage"), ("chen2013-l1", "wafer-stage"),                # the 800 Hz benchmark's files
     ("chen2013-l2", "hdd-vcm"), ("chen2013-l2", "hdd-vcm-lt"), ("chen2013-l2", "hdd-vcm-ht"),
@@ -157,9 +159,17 @@ def test_algorithm_runs_deterministically(name, plant, y_ext):
                                              "round-trip"}
 
 
+NOMINAL_ONLY_COMPILED = {"afc-unknown-plant-v2"}
+"""Versions that are another id's kernel with other defaults: their (slow, interpreted) compiled-vs-interpreted
+check runs on the nominal plant only, not on its variants (``variant_of``: the temperature cases only move the
+plant's numbers, not the kernel's code paths)."""
+
+
 @pytest.mark.parametrize("name", [n for n in ALGORITHMS if issubclass(algorithm_class(n), KernelAlgorithm)])
 def test_compiled_matches_interpreted(name, plant, y_ext):
     skip_if_refused(name, plant)
+    if name in NOMINAL_ONLY_COMPILED and getattr(plant, "variant_of", ""):
+        pytest.skip(f"{name}: compiled vs interpreted checked on {plant.variant_of}, the nominal plant")
     # interpreted runs are slow: 3 s (at most 8000 samples) covers onset and adaptation
     n = min(int(3 * plant.fs), 8000)
     short = type(y_ext)(y_ext.y_ext[:n], None if y_ext.d_in is None else y_ext.d_in[:n])

@@ -363,6 +363,70 @@ def test_nrro_floor_is_the_non_repeatable_part_alone_on_the_same_realisation(pla
     assert plain["harm_floor_3_db"] == pytest.approx(row["harm_floor_est_3_db"], rel=1e-12)
 
 
+def test_nrro_floor_under_the_algorithm_and_the_repeatable_part(tmp_path, plants):
+    """harm_floor_alg_<h>_db: what the NRRO leaves in each bin under the algorithm itself (its runs on the
+    non-repeatable part alone and on nothing, differenced); harm_rro_att_<h>_db: the closed loop minus that,
+    against the open loop's RRO part. Exact for anything affine in the disturbance: the baseline (floor = the
+    baseline floor, 0 dB of RRO attenuation) and a replayed feedforward (its RRO attenuation is the replay on the
+    RRO alone); an adaptive run's own floor is another number (it reacts to the NRRO in its notch)."""
+    from benchmark.algorithms.afc_unknown_plant import AFCUnknownPlant
+    from benchmark.metrics import harmonic_amplitudes
+    from benchmark.runner import AlgorithmChoice, _prepare, run_suite
+    from benchmark.scoring import score_test
+    from benchmark.simulate import simulate
+    plant = plants["hdd-vcm"]
+    suite = _rv_suite(fan=True, scale=0.01)
+    test = suite.test("rv")
+    hs, window = list(range(1, 6)), suite.metrics.harmonic_window(test.t_off)
+    ff = tmp_path / "ff.npz"
+    rng = np.random.default_rng(3)
+    np.savez(ff, feedforward_hz=120.0 * np.arange(1, 6), feedforward_re=1e-11 * rng.standard_normal(5),
+             feedforward_im=1e-11 * rng.standard_normal(5))
+    choices = [AlgorithmChoice("baseline"), AlgorithmChoice("afc-unknown-plant", {"feedforward_file": str(ff)}),
+               AlgorithmChoice("afc-unknown-plant", {"excitation_rms": 1e-10, "n_harmonics": 5, **_FAST_GAINS})]
+    frame = run_suite(suite, choices, plant="hdd-vcm", out=tmp_path / "out", progress=None)
+    assert (frame["error"] == "").all()
+    rows = {(r["test_id"], r["algorithm_label"]): r for _, r in frame.iterrows()}
+    base, replay = rows[("rv", "baseline")], rows[("rv", choices[1].label)]
+    adaptive = rows[("rv", choices[2].label)]
+    floor = np.array([base[f"harm_floor_{h}_db"] for h in hs])
+    for r in (base, replay):
+        assert r["nrro_run_error"] == ""
+        np.testing.assert_allclose([r[f"harm_floor_alg_{h}_db"] for h in hs], floor, rtol=1e-9)
+    np.testing.assert_allclose([base[f"harm_rro_att_{h}_db"] for h in hs], 0.0, atol=1e-9)
+    rro_only = _prepare(plant, dataclasses.replace(test, components=test.harmonic_components), 0)
+    y = simulate(plant, AFCUnknownPlant(feedforward_file=str(ff)), rro_only.inputs).y
+    expected = 20 * np.log10(harmonic_amplitudes(rro_only.y_ol, FS, 120.0, hs, window)
+                             / harmonic_amplitudes(y, FS, 120.0, hs, window))
+    assert np.ptp(expected) > 1.0                                   # the random phasors do something
+    np.testing.assert_allclose([replay[f"harm_rro_att_{h}_db"] for h in hs], expected, rtol=1e-9)
+    assert replay["harm_rro_att_min_db"] == pytest.approx(expected.min(), rel=1e-9)
+    # the adaptive feedforward moves the NRRO left in its bins; the RRO-only test has no such columns
+    own = np.array([adaptive[f"harm_floor_alg_{h}_db"] for h in hs])
+    assert np.all(np.isfinite(own)) and np.max(np.abs(own - floor)) > 0.5
+    assert not np.isfinite(rows[("rro", "baseline")].get("harm_floor_alg_1_db", math.nan))
+    # scoring alone: an algorithm that halves the NRRO and leaves 1e-4 of the RRO
+    data = _prepare(plant, test, 0)
+    y_cl = rro_only.y_ol * 1e-4 + 0.5 * data.y_nrro
+    row = score_test(test, FS, data.y_ol, y_cl, data.y_noise, metrics=suite.metrics, y_nrro=data.y_nrro,
+                     y_nrro_cl=0.5 * data.y_nrro)
+    np.testing.assert_allclose([row[f"harm_floor_alg_{h}_db"] - row[f"harm_floor_{h}_db"] for h in hs],
+                               20 * np.log10(2.0), rtol=1e-9)
+    np.testing.assert_allclose([row[f"harm_rro_att_{h}_db"] for h in hs], 80.0, rtol=1e-6)
+    assert "harm_n_at_floor" not in row                              # the suite asks for no count
+    # an algorithm that doubles the NRRO in the bins: on its own floor, not on the baseline loop's
+    counted = dataclasses.replace(suite.metrics, harmonic_floor_count_db=(20.0, 3.0))
+    y_cl = rro_only.y_ol * 1e-4 + 2.0 * data.y_nrro
+    row = score_test(test, FS, data.y_ol, y_cl, data.y_noise, metrics=counted, y_nrro=data.y_nrro,
+                     y_nrro_cl=2.0 * data.y_nrro)
+    att = np.array([row[f"harm_att_{h}_db"] for h in hs])
+    assert row["harm_n_at_floor"] == 5
+    assert row["harm_n_at_floor_baseline"] == int(np.sum(att >= 20.0)) < 5      # 6 dB over the baseline floor
+
+
+_FAST_GAINS = {"alpha": 4e-3, "beta": 1 - 2e-5}
+
+
 # --------------------------------------------------------------------------- scoring over the compensated set
 def _harmonic_test(n_comp, noise=0.0):
     from helpers import general_suite

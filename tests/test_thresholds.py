@@ -56,7 +56,7 @@ def test_model_scoping():
 
 def test_repository_rules_parse():
     rules = load_rules()
-    assert {r.suite for r in rules} == {"level1", "level2", "level3", "wafer", "hdd_quick"}
+    assert {r.suite for r in rules} == {"level1", "level2", "level3", "wafer", "hdd_quick", "hdd"}
     assert any(r.algorithm == "baseline" and r.metric == "ga_db" for r in rules)
 
 

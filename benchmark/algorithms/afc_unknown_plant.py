@@ -576,3 +576,29 @@ class AFCUnknownPlant(KernelAlgorithm):
             "beta": float(st.cfg[K.C_BETA]),
             "fs": fs,
         }
+
+
+#: Setting S (README, HDD section): the identification that stays within 3 dB / 20 deg of the true loop over
+#: the 58 harmonics with the HDD's broadband disturbances on; Table I's alpha and beta.
+SETTING_S = {"n_a": 8, "identification": "comb-relative", "synchronous_average": True, "average_memory": 1e6,
+             "weight_margin": 0.003, "excitation_emphasis_hz": 1000.0, "excitation_boost": 800.0,
+             "excitation_hold_s": 3.0, "excitation_decay_s": 0.5, "identification_stop_s": 3.0}
+
+
+@register_algorithm
+class AFCUnknownPlantV2(AFCUnknownPlant):
+    """``afc-unknown-plant`` with setting S as its defaults (the project's tuning, not the seed's Table I).
+
+    An 8th-order closed-loop model (Table I's ``n_A = 5`` cannot fit the 6.1 / 6.5 kHz modes: its best
+    fit of that order is 8.5-11 dB off), fitted in relative error on two-revolution synchronous averages
+    of a strong high-emphasised excitation during the first 3 s, then frozen; the control rule (24) with
+    Table I's ``alpha``, ``beta``. Every parameter can still be set; ``afc-unknown-plant`` keeps the
+    seed's Table I.
+    """
+
+    name = "afc-unknown-plant-v2"
+    summary = ("afc-unknown-plant with setting S: n_a = 8, relative-error fit on synchronous averages of a "
+               "strong early excitation, frozen at 3 s (Table I's alpha, beta)")
+    defaults = {**AFCUnknownPlant.defaults, **SETTING_S}
+    in_default_sweep = False
+    not_default_reason = "afc-unknown-plant's setting S for the HDD (make run-hdd); run it by name"
