@@ -119,11 +119,12 @@ def test_relative_prefilter_is_b_hat_with_its_roots_reflected_and_pulled_in():
 
 def _relative_fixed_point(r, lines_hz, na, iterations=20):
     """The weighted least squares comb-relative converges to, in the frequency domain: the equation error
-    A R - B at the multisine's lines over |B_hat| (iterated), i.e. the relative output error 1 - R_hat/R."""
+    A R - B at the multisine's lines over |B_hat| (iterated), i.e. the relative output error 1 - R_hat/R;
+    ``iterations = 0``: the unweighted equation error (comb's fixed point)."""
     zi = np.exp(-2j * np.pi * lines_hz / FS)
     m = np.column_stack([zi ** (i + 1) * r for i in range(na)] + [zi ** (i + 1) for i in range(na)])
     w = np.ones(lines_hz.size)
-    for _ in range(iterations):
+    for _ in range(max(iterations, 1)):
         mw, yw = m * w[:, None], r * w
         th = np.linalg.lstsq(np.vstack([mw.real, mw.imag]), np.concatenate([yw.real, yw.imag]), rcond=None)[0]
         w = 1.0 / np.abs(sum(th[na + i] * zi ** (i + 1) for i in range(na)))
@@ -152,6 +153,27 @@ def test_relative_identification_meets_the_model_target(plant):
     th = _relative_fixed_point(loop_figures(plant, lines)["R"], lines, 8)
     d_db, d_deg = an.model_error(r_true, an.identified_response(th[:8], th[8:], f, FS))
     assert np.max(np.abs(d_db)) < 1.0 and np.max(np.abs(d_deg)) < 6.0     # 0.6 dB / 4 deg
+
+
+@pytest.mark.parametrize("case", ["hdd-vcm", "hdd-vcm-lt", "hdd-vcm-ht"])
+def test_table_one_order_cannot_meet_the_model_target(case):
+    """The limit of Table I's n_A = 5 (issue 11's 3 dB / 20 deg over the 58 harmonics): the frequency-domain
+    least squares of B/A on the true loop at the excitation's lines, the noise-free fixed points of the two fits
+    (equation error: comb; relative error: comb-relative), miss it at order 5 on every temperature case and meet
+    it at order 8 (afc-unknown-plant-v2)."""
+    p = load_plant(case)
+    f = 120.0 * np.arange(1, 59)
+    lines = np.concatenate([[60.0], 120.0 * np.arange(1, 58) + 60.0])
+    r_true, r_lines = loop_figures(p, f)["R"], loop_figures(p, lines)["R"]
+    worst = {}
+    for na in (5, 8):
+        for form, iterations in (("equation", 0), ("relative", 20)):
+            th = _relative_fixed_point(r_lines, lines, na, iterations)
+            d_db, d_deg = an.model_error(r_true, an.identified_response(th[:na], th[na:], f, FS))
+            worst[na, form] = (np.max(np.abs(d_db)), np.max(np.abs(d_deg)))
+    for form in ("equation", "relative"):
+        assert worst[5, form][0] > 6.0 and worst[5, form][1] > 40.0, worst    # about 7-11 dB, 55-85 deg
+    assert worst[8, "relative"][0] < 3.0 and worst[8, "relative"][1] < 20.0, worst
 
 
 def test_five_harmonics_reach_the_theoretical_residual(plant):
