@@ -19,7 +19,8 @@ from helpers import short_suite
 REPO = Path(__file__).resolve().parents[1]
 KERNEL_ALGORITHMS = [n for n in algorithm_names() if issubclass(algorithm_class(n), KernelAlgorithm)]
 
-ON_GIPSA = {"afc-unknown-plant": {"fundamental_hz": 80.0, "n_harmonics": 1}}   # fs / f0 = 10 samples
+ON_GIPSA = {"afc-unknown-plant": {"fundamental_hz": 80.0, "n_harmonics": 1},   # fs / f0 = 10 samples
+            "afc-unknown-plant-v2": {"fundamental_hz": 80.0, "n_harmonics": 1}}
 """Settings that make an algorithm applicable to the active suspension (it declares no harmonic set)."""
 
 WORKER = r"""

@@ -522,8 +522,11 @@ def test_fig8_rls_alone_is_biased_by_the_weaker_components():
 @pytest.mark.parametrize("freqs, n, init", [((700.0,), 2, (600.0, 800.0)),
                                             ((500.0, 900.0), 3, (550.0, 700.0, 850.0))])
 def test_fig8_fewer_components_than_the_model_are_still_identified(freqs, n, init):
-    """r < n (eq. 38): the r true components are found, the other n - r estimates are free."""
+    """r < n (eq. 38): the r true components are found, the other n - r estimates are free. Read as the mean over
+    the last half-second: the last sample jitters with the free estimate (0.8 Hz off at 500 and 900 Hz on one
+    host, 0.2 Hz on another: the synthetic sines differ in their last bits with the CPU's vector sin); the mean
+    is within 0.02 Hz for 5 of 6 noise seeds (seed 4: 3.7 Hz at 900 Hz while the free estimate wanders)."""
     est = _identify(freqs, (1.0,) * len(freqs), n=n, init_hz=init)
-    final = est[-1]
+    final = np.mean(est[13200:], axis=0)
     for f in freqs:
-        assert np.min(np.abs(final - f)) < 0.5, (f, final)                     # measured within 0.2 Hz
+        assert np.min(np.abs(final - f)) < 0.5, (f, final)                     # measured within 0.15 Hz
