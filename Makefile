@@ -94,8 +94,10 @@ NAME ?= baseline
 check-algorithm: $(STAMP)
 	$(PY) -m benchmark check-algorithm $(NAME)
 
+# The test suite on every core (pytest-xdist; PYTEST_ARGS= runs it in one process).
+PYTEST_ARGS ?= -n auto
 unit: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q $(PYTEST_ARGS)
 
 # The README's test command: the test suite, then the thresholds on the three levels.
 test: unit check

@@ -50,9 +50,9 @@ def test_afc_needs_a_nominal_model_and_refuses_bad_settings():
         alg.reset(plant.loop_context(1000))
 
 
-def test_afc_known_tone_converges_on_the_test_stage():
+def test_afc_known_tone_converges_on_the_test_stage(tmp_path):
     """Known frequency (adapt=false): the residual tone decays with the time constant tau_s."""
-    f = run_suite(stage_suite(((40.0,),)), [("afc")], plant="test-stage", out="/tmp/arb-test-afc",
+    f = run_suite(stage_suite(((40.0,),)), [("afc")], plant="test-stage", out=tmp_path,
                   config=RunConfig(save_traces=False, resume=False), progress=None)
     row = f.iloc[0]
     assert row["error"] == "" and row["health"] == "ok"
