@@ -482,19 +482,43 @@ def _entries(frame: pd.DataFrame | None, suite: str) -> list[tuple[str, _Measure
     return out
 
 
+def _published_numbers(suite: str, tables: Mapping):
+    """Every published simulation number of the suite's simple-step table and its Table III row, as
+    ``(what, key, published, column, scale, decimals, pick)``; ``pick(measured)`` gives the measured row."""
+    _, step_name, level = SUITE_TABLES[suite]
+    table = tables[step_name]
+    for row in table["simulation"]:
+        tones = _numbers(row.get("freq"))
+        pick = (lambda m, t=tones: m.simple_step(t))
+        for key, label, column, scale in _STEP_METRICS:
+            if key not in _HIGHER_BETTER:
+                continue
+            pubs = row.get(key)
+            if key == "da_db":
+                for i, pub in enumerate(pubs if isinstance(pubs, list) else [pubs]):
+                    name = f"DA{i + 1}" if isinstance(pubs, list) and len(pubs) > 1 else "DA"
+                    if pub is not None:
+                        yield (f"{row.get('freq')} Hz {name}", key, pub, column.format(i=i + 1), scale,
+                               _decimals(table, key, pub), pick)
+            elif pubs is not None:
+                yield f"{row.get('freq')} Hz {label}", key, pubs, column, scale, _decimals(table, key, pubs), pick
+    chirp = tables["III"]
+    for row in (r for r in chirp["simulation"] if r.get("level") == level):
+        for key, label, column, scale, _unit in _CHIRP_METRICS:
+            if row.get(key) is not None:
+                yield (f"chirp {label}", key, row.get(key), column, scale,
+                       _decimals(chirp, key, row.get(key, 0.0)), lambda m: m.chirp())
+
+
 def _verdict_section(frame: pd.DataFrame | None, suite: str, tables: Mapping) -> str:
     """Markdown: per published simulation number, the reproduction, the best entry and the verdict."""
     _, step_name, level = SUITE_TABLES[suite]
-    table = tables[step_name]
     reproduction = REPRODUCTIONS.get(suite, "")
     repro = _select(frame, suite, reproduction)[0] if reproduction else []
     repro_m = repro[0][1] if repro else _Measured([])
     entries = _entries(frame, suite)
     lines = []
-
-    def line(what: str, key: str, pub: Any, column: str, scale: float, dec: int, pick) -> None:
-        if pub is None:
-            return
+    for what, key, pub, column, scale, dec, pick in _published_numbers(suite, tables):
         r_row, _ = pick(repro_m)
         rep = _value(r_row, column, scale)
         best, who = None, "-"
@@ -506,26 +530,6 @@ def _verdict_section(frame: pd.DataFrame | None, suite: str, tables: Mapping) ->
         lines.append([what, f"{float(pub):.{dec}f}", "-" if rep is None else f"{rep:.{dec}f}",
                       "-" if best is None else f"{best:.{dec}f}", who,
                       verdict(float(pub), best, _HIGHER_BETTER[key], dec)])
-
-    for row in table["simulation"]:
-        tones = _numbers(row.get("freq"))
-        pick = (lambda m, t=tones: m.simple_step(t))
-        for key, label, column, scale in _STEP_METRICS:
-            if key not in _HIGHER_BETTER:
-                continue
-            pubs = row.get(key)
-            if key == "da_db":
-                for i, pub in enumerate(pubs if isinstance(pubs, list) else [pubs]):
-                    name = f"DA{i + 1}" if isinstance(pubs, list) and len(pubs) > 1 else "DA"
-                    line(f"{row.get('freq')} Hz {name}", key, pub, column.format(i=i + 1), scale,
-                         _decimals(table, key, pub), pick)
-            else:
-                line(f"{row.get('freq')} Hz {label}", key, pubs, column, scale, _decimals(table, key, pubs), pick)
-    chirp = tables["III"]
-    for row in (r for r in chirp["simulation"] if r.get("level") == level):
-        for key, label, column, scale, _unit in _CHIRP_METRICS:
-            line(f"chirp {label}", key, row.get(key), column, scale, _decimals(chirp, key, row.get(key, 0.0)),
-                 lambda m: m.chirp())
     header = ["published number", "published", f"reproduction ({reproduction or 'none'})", "best entry", "entry",
               "verdict"]
     counts = {v: sum(1 for ln in lines if ln[-1].startswith(v)) for v in ("beaten", "met", "short")}
@@ -536,6 +540,61 @@ def _verdict_section(frame: pd.DataFrame | None, suite: str, tables: Mapping) ->
              f"Count: {counts['beaten']} beaten, {counts['met']} met, {counts['short']} short.", "",
              _table(header, lines), ""]
     return "\n".join(parts)
+
+
+#: Issue 14's targets: the published numbers ``algorithm`` must meet with its defaults (DA, MA, T ratio of every
+#: simple step, the chirp's max e and E(e^2)) and GA within ``TARGET_GA_SLACK_DB`` (the noise-only ceiling bounds it).
+TARGET_KEYS = ("ga_db", "da_db", "max_amp_db", "t_ratio", "max_e_up", "max_e_down", "ms_up", "ms_down")
+TARGET_GA_SLACK_DB = 0.3
+
+
+def _target_met(key: str, published: float, value: float | None, dec: int) -> bool | None:
+    if value is None:
+        return None
+    if key == "ga_db":
+        return value >= published - TARGET_GA_SLACK_DB - 0.5 * 10.0 ** -dec
+    return not verdict(published, value, _HIGHER_BETTER[key], dec).startswith("short")
+
+
+def _targets_section(frame: pd.DataFrame | None, suite: str, tables: Mapping, algorithm: str = "anbdo-multiq") -> str:
+    """Markdown: issue 14's target cells for every label of ``algorithm`` (its defaults, and margin runs such as
+    ``anbdo-multiq[alpha_scale=0.998]`` when the frame has them), value and verdict, with GA's noise-only ceiling."""
+    family = _family(algorithm)
+    labels = [(label, m) for name in sorted({str(a) for a in frame["algorithm"].dropna()}
+                                            if isinstance(frame, pd.DataFrame) and "algorithm" in frame else [])
+              if _family(name) == family for label, m in _select(frame, suite, name)[0]]
+    labels.sort(key=lambda lm: (lm[0] != algorithm, lm[0]))
+    _, step_name, level = SUITE_TABLES[suite]
+    title = f"## Targets (issue 14): `{algorithm}` against Tables {step_name} and III (level {level})"
+    if not labels:
+        return "\n".join([title, "", f"No rows of `{algorithm}`.", ""])
+    lines, met = [], {label: [0, 0] for label, _ in labels}
+    for what, key, pub, column, scale, dec, pick in _published_numbers(suite, tables):
+        if key not in TARGET_KEYS:
+            continue
+        cells = []
+        for label, measured in labels:
+            row, _ = pick(measured)
+            v = _value(row, column, scale)
+            ok = _target_met(key, float(pub), v, dec)
+            if ok is not None:
+                met[label][0] += int(ok)
+                met[label][1] += 1
+            text = "-" if v is None else f"{v:.{dec}f}"
+            if key == "ga_db" and v is not None:
+                ceiling = _value(row, "ga_noise_only_db", 1.0)
+                text += f" (ceiling {ceiling:.2f})" if ceiling is not None and math.isfinite(ceiling) else ""
+            cells.append(text + ("" if ok is None else " ✓" if ok else
+                                 f" ✗ {verdict(float(pub), v, _HIGHER_BETTER[key], dec)}"))
+        lines.append([what, f"{float(pub):.{dec}f}", *cells])
+    header = ["published number", "published", *[f"`{label}`" for label, _ in labels]]
+    summary = "; ".join(f"`{label}` meets {a} of {n}" for label, (a, n) in met.items())
+    return "\n".join([title, "",
+                      "Issue 14's targets with the algorithm's defaults (and any margin runs of it in this table, e.g. "
+                      "`--param anbdo-multiq.alpha_scale=0.998`): DA, MA and T ratio of every simple step and the "
+                      "chirp's max e and E(e²) at least as good as published (at the printed precision), GA within "
+                      f"{TARGET_GA_SLACK_DB:g} dB of it, its noise-only ceiling (`ga_noise_only_db`: GA with no "
+                      f"residual disturbance) beside it. {summary}.", "", _table(header, lines), ""])
 
 
 # ---------------------------------------------------------------------------
@@ -651,7 +710,9 @@ def write_published(folder: Path | str, frame: pd.DataFrame, suite: str,
         reproduction = REPRODUCTIONS.get(suite)
     if reproduction and reproduction != algorithm and _has_rows(frame, reproduction):
         text += "\n" + published_comparison(frame, suite, reproduction)
-    text += "\n" + _verdict_section(frame, suite, load_published()["tables"])
+    tables = load_published()["tables"]
+    text += "\n" + _targets_section(frame, suite, tables, algorithm)
+    text += "\n" + _verdict_section(frame, suite, tables)
     atomic_write_text(path, text)
     return path
 

@@ -354,6 +354,28 @@ def test_write_published_atomic(tmp_path):
     assert sorted(p.name for p in folder.iterdir()) == ["published.md"]
 
 
+def test_targets_section_marks_every_target_cell():
+    """Issue 14's targets for anbdo-multiq and a margin run of it: DA, MA, T ratio at the printed precision,
+    GA within 0.3 dB (its noise-only ceiling beside it), chirp max e and E(e^2); ✓ / ✗ with the verdict."""
+    from benchmark.published import _targets_section, load_published
+    step75 = LEVEL1[0]
+    margin = {**step75, "algorithm_label": "anbdo-multiq[alpha_scale=0.998]", "ga_db": 34.40, "da_1_db": 55.0,
+              "ma_db": 2.95, "t_ratio": 1.0511, "ga_noise_only_db": 35.3}
+    text = _targets_section(_frame([{**step75, "ga_noise_only_db": 35.4}, LEVEL1[4], margin]), "level1",
+                            load_published()["tables"])
+    header = _cells(text, "published number")
+    assert header[2:] == ["`anbdo-multiq`", "`anbdo-multiq[alpha_scale=0.998]`"]
+    assert _cells(text, "75 Hz GA")[1:] == ["34.77", "35.00 (ceiling 35.40) ✓", "34.40 (ceiling 35.30) ✗ short by 0.37"]
+    assert _cells(text, "75 Hz DA")[2:] == ["54.00 ✗ short by 0.76", "55.00 ✓"]
+    assert _cells(text, "75 Hz max. amp.")[2:] == ["3.00 ✗ short by 0.04", "2.95 ✓"]
+    assert _cells(text, "75 Hz T ratio")[2:] == ["1.0611 ✗ short by 0.0100", "1.0511 ✓"]        # met: printed digits
+    assert _cells(text, "chirp max e up")[2] == "9.0 ✗ short by 0.2"
+    assert _cells(text, "chirp E(e²) down")[2] == "2.91 ✓"
+    assert _cells(text, "50 Hz DA")[2:] == ["-", "-"]                                    # not measured: not counted
+    assert "`anbdo-multiq` meets 3 of 8; `anbdo-multiq[alpha_scale=0.998]` meets 3 of 4" in text
+    assert "max e |" not in text and "‖e‖²" not in text                                # not targets
+
+
 # ---------------------------------------------------------------------------
 # the README's results block (python -m benchmark readme-results)
 
