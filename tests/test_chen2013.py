@@ -199,10 +199,14 @@ def test_published_md_verdicts_name_the_best_entry(tmp_path):
              "algorithm": a, "algorithm_label": a, "da_1_exact_db": v, "ga_db": 30.0}
             for a, v in (("anbdo-multiq", 43.8), ("anbdo-directq", 46.0), ("chen2013-l1", 45.8344), ("baseline", 0.0))]
     text = write_published(tmp_path, pd.DataFrame(rows), "level1").read_text()
-    line = next(ln for ln in text.splitlines() if ln.startswith("| 90 Hz DA |"))
+    verdicts = text[text.index("## Verdicts"):].splitlines()
+    line = next(ln for ln in verdicts if ln.startswith("| 90 Hz DA |"))
     assert line == "| 90 Hz DA | 45.83 | 45.83 | 46.00 | anbdo-directq | beaten by 0.17 |"
-    ga = next(ln for ln in text.splitlines() if ln.startswith("| 90 Hz GA |"))
+    ga = next(ln for ln in verdicts if ln.startswith("| 90 Hz GA |"))
     assert ga.endswith("| 30.00 | anbdo-directq | short by 2.53 |")
+    # before them, the targets of anbdo-multiq alone (issue 14)
+    targets = text[text.index("## Targets (issue 14)"):text.index("## Verdicts")].splitlines()
+    assert next(ln for ln in targets if ln.startswith("| 90 Hz DA |")) == "| 90 Hz DA | 45.83 | 43.80 ✗ short by 2.03 |"
 
 
 # ---------------------------------------------------------------------------- level 2
