@@ -99,7 +99,7 @@ PYTEST_ARGS ?= -n auto
 unit: $(STAMP)
 	$(PY) -m pytest -q $(PYTEST_ARGS)
 
-# The README's test command: the test suite, then the thresholds on the three levels.
+# The README's test command: the test suite, then the regression thresholds (make check).
 test: unit check
 
 bench: $(STAMP)

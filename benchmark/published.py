@@ -864,8 +864,14 @@ def _over_floor_db(row, n: int, under_algorithm: bool = True) -> float:
 
 def _broadband_count(row, n: int, under_algorithm: bool = True) -> int:
     """Harmonics with >= 20 dB of attenuation or within 3 dB of the attenuation the NRRO floor allows
-    (the floor under the algorithm when the row has it, else the baseline loop's)."""
-    att, floor = _per_harmonic(row, "harm_att", n), _per_harmonic(row, _floor_prefix(row, n, under_algorithm), n)
+    (the floor under the algorithm when the row has it, else the baseline loop's): the row's own count
+    (``harm_n_at_floor`` / ``harm_n_at_floor_baseline``, with the suite's ``harmonic_floor_count_db``)
+    when it has one, else counted here with the issue's 20 / 3 dB."""
+    prefix = _floor_prefix(row, n, under_algorithm)
+    given = _num(row, "harm_n_at_floor" if prefix == "harm_floor_alg" else "harm_n_at_floor_baseline")
+    if given is not None and math.isfinite(given):
+        return int(given)
+    att, floor = _per_harmonic(row, "harm_att", n), _per_harmonic(row, prefix, n)
     return count_at_floor(att, floor, HDD_TARGETS["bb_att_db"], HDD_TARGETS["bb_floor_db"])
 
 
@@ -884,7 +890,8 @@ def _hdd_case_lines(rows: pd.DataFrame, missing: list[str]) -> list[str]:
             n = int(r.get("harm_n_compensated", 58))
             theory = r.get("harm_theory_db", math.nan)
             ratio = r.get("theta_m_ratio", math.nan) / r.get("theta_m_ratio_theory", math.nan)
-            nrro = math.isfinite(_over_floor_db(r, n))
+            over_floor = (_over_floor_db(r, n), _over_floor_db(r, n, False))
+            nrro = math.isfinite(over_floor[0])
             # the RRO-only targets (theory, >= 40 dB, θ_M ratio, replay) are shown without a target on NRRO rows
             rro_target = (lambda v: None) if nrro else (lambda v: v)
             lines.append("| " + " | ".join([
@@ -911,8 +918,7 @@ def _hdd_case_lines(rows: pd.DataFrame, missing: list[str]) -> list[str]:
                 (f"{_cell(_num(r, 'interline_amp_max_db'), t['amp_db'], '{:.2f}')} @ "
                  f"{r.get('interline_amp_max_hz', math.nan):.0f}") if _num(r, "interline_amp_max_db") is not None
                 else "-",
-                (f"{_over_floor_db(r, n):+.1f} / {_over_floor_db(r, n, False):+.1f}"
-                 if math.isfinite(_over_floor_db(r, n)) else "- (no NRRO)"),
+                f"{over_floor[0]:+.1f} / {over_floor[1]:+.1f}" if nrro else "- (no NRRO)",
                 (f"{_cell(_num(r, 'harm_rro_att_min_db'), None, '{:.1f}')} @ "
                  f"{int(r['harm_rro_att_min_h'])}") if _num(r, "harm_rro_att_min_db") is not None else "-",
             ]) + " |")
@@ -947,7 +953,7 @@ def hdd_comparison(frame: pd.DataFrame, algorithm: str = "afc-unknown-plant", pa
              "240 revolutions), one row per plant case (room temperature `hdd-vcm`, low `hdd-vcm-lt`, high "
              "`hdd-vcm-ht`) and test (`rro58`: RRO only; `rro58-nrro`: with fan vibration, rotational "
              "vibration and measurement noise).", ""]
-    family = parse_id(algorithm)[0]
+    family = _family(algorithm)
     same_family = frame["algorithm"].astype(str).map(lambda name: _family(name) == family)
     rows = frame[same_family & (frame["error"].fillna("").astype(str) == "")]
     main = rows[rows["algorithm_label"] == algorithm]
@@ -990,9 +996,10 @@ def hdd_comparison(frame: pd.DataFrame, algorithm: str = "afc-unknown-plant", pa
     lines += ["Columns: attenuation per harmonic by synchronous averaging (Fig. 5), theory "
               "`20 log10((1 - β + α)/(1 - β))`; the NRRO floor of a harmonic is the attenuation the non-repeatable "
               "part allows in its bin: its own amplitude there, computed on the same realisation (the fan, RV and "
-              "noise components alone, same window, no chance element), under the algorithm (a second instance "
-              "of it, same parameters and seed, run on that part alone: an adaptive feedforward reacts to the "
-              "NRRO inside its notch, which moves the NRRO left in the bin; the count's target) and through the "
+              "noise components alone, same window, no chance element), under the algorithm (its response to that "
+              "part alone: new instances, same parameters and seed, run on it and on no disturbance, differenced; "
+              "an adaptive feedforward reacts to the NRRO inside its notch, which moves the NRRO left in the bin; "
+              "the count's target) and through the "
               "baseline loop (what the NRRO leaves under any pure feedforward such as the frozen replay); the "
               "repeatable part's attenuation is the two runs' difference against the open loop's RRO part (its "
               "response to the RRO when the algorithm is linear in the disturbance, as it is once its model is "
