@@ -427,6 +427,53 @@ def test_bands_come_from_the_plant_and_are_recorded():
         make_algorithm("anbdo-multiq", band_lo_hz=120.0, band_hi_hz=100.0)
 
 
+def test_inverse_band_defaults_to_the_plant_band_and_is_recorded():
+    """The inverse's match band: the plant's band for the H-infinity design, the projection
+    band for the least-squares one; an explicit edge wins, is recorded, and a reversed pair is
+    refused."""
+    from benchmark.errors import ConfigError
+
+    def params(**kw):
+        algo = make_algorithm("anbdo-multiq", **kw)
+        algo.reset(synthetic_plant().loop_context(100))
+        algo.kernel()
+        return algo.params
+
+    p = params(inverse="ls")
+    assert (p["inverse_lo_hz"], p["inverse_hi_hz"]) == (40.0, 110.0)
+    p = params(inverse="ls", inverse_lo_hz=45.0)
+    assert (p["inverse_lo_hz"], p["inverse_hi_hz"]) == (45.0, 110.0)
+    with pytest.raises(ConfigError, match="inverse_lo_hz"):
+        make_algorithm("anbdo-multiq", inverse_lo_hz=100.0, inverse_hi_hz=90.0)
+
+
+@pytest.mark.official
+def test_inverse_matched_from_42_hz_covers_the_45_hz_anti_resonance(gipsa_dir):
+    """On the official model the 50-95 Hz H-infinity inverse leaves |M G - z^-2| ~ 1 at
+    42-47.5 Hz (where a 50 Hz tone's Q still has gain: MA 5.3 dB at 50 Hz); matched from 42 Hz
+    it is below -18 dB there at the price of about 2 dB in the band (level1.toml's setting)."""
+    from benchmark.algorithms.anbdo import _key, _loop_responses, nominal_inverse
+
+    plant = load_plant("gipsa-active-suspension", str(gipsa_dir))
+    ctx = plant.loop_context(100)
+    nom, ctrl = ctx.nominal, ctx.controller
+    f_low = np.array([42.5, 45.0, 47.5])
+    f_band = np.linspace(50.0, 95.0, 91)
+    w = 2.0 * np.pi * np.r_[f_low, f_band] / ctx.fs
+
+    def mismatch_db(band):
+        sos, delay, _ = nominal_inverse(nom, 2, band_hz=band)
+        _, delta, base = _loop_responses(_key(nom.b), _key(nom.a), _key(sos), delay, _key(ctrl.b),
+                                         _key(ctrl.a), 2, w)
+        return 20.0 * np.log10(np.abs(delta / base))
+
+    plant_band, wide = mismatch_db((50.0, 95.0)), mismatch_db((42.0, 95.0))
+    assert plant_band[:3].min() > -3.0 and plant_band[3:].max() < -27.0
+    assert wide[:3].max() < -18.0 and wide[3:].max() < -24.0
+    row = load_suite("level1").algorithm_defaults["anbdo-multiq"]
+    assert (row["inverse_lo_hz"], row["alpha_min"]) == (42.0, 0.895)
+
+
 def signal_butter(order, band):
     from scipy import signal as sg
 

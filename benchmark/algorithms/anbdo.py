@@ -369,6 +369,8 @@ class ANBDOBase(KernelAlgorithm):
         "inverse": "hinf",         # 'hinf' (benchmark.inverse) or 'ls'
         "inverse_file": "",        # optional .mat with numINVP/denINVP
         "inverse_dc_leak": 0.01,   # poles of a file inverse at z ~ 1 moved to 1 - leak
+        "inverse_lo_hz": 0.0,      # band where M G_n ~ z^-m is sought (0: the plant's band_hz
+        "inverse_hi_hz": 0.0,      # for 'hinf', the projection band for 'ls')
     }
 
 
@@ -481,6 +483,10 @@ class ANBDOBase(KernelAlgorithm):
         "inverse_file": Param("a published inverse (.mat with numINVP/denINVP) instead of the design"),
         "inverse_dc_leak": Param("poles of a file inverse at z ~ 1 moved to 1 - leak", "", 0.0, 0.5,
                                  open_low=True),
+        "inverse_lo_hz": Param("band of the nominal inverse's match M G_n ~ z^-m, low edge (0: the plant's "
+                               "band for 'hinf', the projection band for 'ls')", "Hz", 0.0, None),
+        "inverse_hi_hz": Param("band of the nominal inverse's match, high edge (0: as inverse_lo_hz)", "Hz",
+                               0.0, None),
     }
 
     requires_nominal = True
@@ -528,7 +534,8 @@ class ANBDOBase(KernelAlgorithm):
             raise ConfigError(where, "q0_blocks", f"0 (only the multi-Q design has Q0 blocks), got {p['q0_blocks']}")
         if p["init_hz"] and len(p["init_hz"]) != p["n"]:
             raise ConfigError(where, "init_hz", f"{p['n']} frequencies, got {len(p['init_hz'])}")
-        for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz")):
+        for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz"),
+                               ("inverse_lo_hz", "inverse_hi_hz")):
             if p[lo_key] > 0.0 and p[hi_key] > 0.0 and not p[lo_key] < p[hi_key]:
                 raise ConfigError(where, lo_key, f"{lo_key} < {hi_key}, got {p[lo_key]} >= {p[hi_key]}")
 
@@ -565,8 +572,12 @@ class ANBDOBase(KernelAlgorithm):
                "band_lo_hz": pick("band_lo_hz", search[0]),
                "band_hi_hz": pick("band_hi_hz", search[1]),
                "init_hz": tuple(req["init_hz"]) or _default_init_hz(int(req["n"]), *band)}
+        inverse_band = band if req["inverse"] == "hinf" else (out["band_lo_hz"], out["band_hi_hz"])
+        out["inverse_lo_hz"] = pick("inverse_lo_hz", inverse_band[0])
+        out["inverse_hi_hz"] = pick("inverse_hi_hz", inverse_band[1])
         out["alpha_table_df_hz"] = pick("alpha_table_df_hz", (out["band_hi_hz"] - out["band_lo_hz"]) / ALPHA_TABLE_ROWS)
-        for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz")):
+        for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz"),
+                               ("inverse_lo_hz", "inverse_hi_hz")):
             if not out[lo_key] < out[hi_key] < 0.5 * context.fs:
                 raise ConfigError(where, lo_key, f"{lo_key} < {hi_key} < fs/2 on plant {context.plant or '?'}, "
                                                  f"got {out[lo_key]}, {out[hi_key]}")
@@ -605,9 +616,9 @@ class ANBDOBase(KernelAlgorithm):
             raise ConfigError(f"algorithm {self.name}", "nominal model",
                               f"a nominal model of the control path (plant {context.plant or '?'} gives none)")
         band = tuple(float(v) for v in context.band_hz)
-        # the H-infinity inverse matches over the disturbance band (its weights derive from
-        # it); the least-squares one over the projection band, where a tone may go
-        inverse_band = band if p["inverse"] == "hinf" else (float(p["band_lo_hz"]), float(p["band_hi_hz"]))
+        # the H-infinity inverse matches over the disturbance band by default (its weights
+        # derive from it); the least-squares one over the projection band, where a tone may go
+        inverse_band = (float(p["inverse_lo_hz"]), float(p["inverse_hi_hz"]))
         m_sos, m_delay, self.inverse_origin = nominal_inverse(nom, m, p["inverse"], p["inverse_file"],
                                                               p["inverse_dc_leak"], band_hz=inverse_band)
         m_sos_raw = m_sos
