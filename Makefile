@@ -8,7 +8,7 @@ RUN_ARGS ?=
 
 HDD_CASES := hdd-vcm hdd-vcm-lt hdd-vcm-ht
 
-.PHONY: install run-level1 run-level2 run-level3 run-all run-wafer run-hdd run-hdd-quick run-hdd-check run-robustness check check-algorithm test unit bench list clean report compare readme
+.PHONY: run-limits install run-level1 run-level2 run-level3 run-all run-wafer run-hdd run-hdd-quick run-hdd-check run-robustness check check-algorithm test unit bench list clean report compare readme
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -45,6 +45,17 @@ run-wafer: $(STAMP)
 	$(PY) -m benchmark run wafer --algorithm anbdo-directq --param paa=oe --param init_hz=150.0 --test init-53 --out $(OUT) $(RUN_ARGS)
 	$(PY) -m benchmark run wafer --algorithm anbdo-directq --param paa=oe --param init_hz=150.0 --param f0_oe=10.0 --test init-53 --out $(OUT) $(RUN_ARGS)
 	$(PY) -m benchmark run wafer --algorithm afc --algorithm yk-fir $(WAFER_TABLE_I) --test init-53 --out $(OUT) $(RUN_ARGS)
+
+# Issue 14's reach of the observer's Q designs (benchmark.limits): per simple step of levels 2 and 3,
+# the per-tone dampings of a Q frozen at the true tones that meet the published DA and MA, scored on
+# the tests' own open-loop records without a simulation (about 10 min); $(OUT)/limits/<level>-<algorithm>.md.
+LIMIT_RUNS := level2:anbdo-multiq:0.9:0.98:0.005 level2:anbdo-directq:0.9:0.99:0.005 \
+              level3:anbdo-multiq:0.9:0.98:0.01 level3:anbdo-directq:0.9:0.99:0.01
+run-limits: $(STAMP)
+	@set -e; for run in $(LIMIT_RUNS); do \
+	  set -- $$(echo $$run | tr ':' ' '); \
+	  $(PY) -m benchmark limits $$1 --algorithm $$2 --grid $$3:$$4:$$5 --out $(OUT)/limits/$$1-$$2.md $(LIMIT_ARGS); \
+	done
 
 # Robustness studies (scenarios/robustness/): level 1 on the perturbed active suspension (1000 runs)
 # and the HDD loop at room, low and high temperature with random mode shifts; the tables go to

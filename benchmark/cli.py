@@ -12,6 +12,7 @@ Usage::
     python -m benchmark check-algorithm NAME|module:Class [--plant NAME ...]
     python -m benchmark inverse [--plant NAME] [--plant-data DIR] [--m M] [--order N] [--published FILE]
     python -m benchmark bias [--plant-data DIR] [--param KEY=VALUE ...]
+    python -m benchmark limits SUITE [--algorithm NAME] [--param KEY=VALUE ...] [--grid LO:HI:STEP] [--out FILE]
 
 Exit status: 0 success; 1 ``check`` found violations (or ``check-algorithm`` a failed check); 2 a user error (one line on
 stderr, no traceback: an unknown name, a malformed file or argument); 3 ``run``
@@ -450,6 +451,38 @@ def _cmd_bias(args) -> int:
     return 0
 
 
+def _grid_values(text: str) -> list[float]:
+    try:
+        lo, hi, step = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise UsageError("--grid", text, "LO:HI:STEP (three numbers)") from None
+    if not (0.0 < lo <= hi < 1.0 and step > 0.0):
+        raise UsageError("--grid", text, "dampings 0 < LO <= HI < 1 and a step > 0")
+    return [round(lo + i * step, 10) for i in range(int(math.floor((hi - lo) / step + 1e-9)) + 1)]
+
+
+def _cmd_limits(args) -> int:
+    from .limits import format_reach, reach
+    from .published import simple_step_targets
+    from .scenarios import load_suite
+
+    suite = load_suite(args.suite)
+    params = typed_params(args.algorithm, parse_params(args.param or [], [args.algorithm])[args.algorithm])
+    grid = _grid_values(args.grid)
+    rows = reach(suite, simple_step_targets(suite.name), grid, args.algorithm, params, plant_data=args.plant_data)
+    extra = f" with {', '.join(f'{k}={v}' for k, v in params.items())}" if params else ""
+    text = (f"# {args.algorithm}{extra} on {suite.name}: the Q frozen at the true tones\n\n"
+            f"Per-tone dampings {grid[0]:g} to {grid[-1]:g} (step {args.grid.split(':')[2]}), every combination; "
+            "a point meets the test when every tone's DA is at least the published one and MA at most it "
+            "(the authors' windows); unstable loops (Nyquist) are not scored. Margin: the smallest of "
+            "DA - published and published MA - MA at the best point.\n\n" + format_reach(rows) + "\n")
+    print(text, end="")
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text)
+    return 0
+
+
 def _cmd_plot(args) -> int:
     from .plots import FIGURES, run_figures
     from .store import find_run
@@ -652,6 +685,14 @@ def build_parser() -> argparse.ArgumentParser:
     bias = sub.add_parser("bias", help="frequency estimates of RLS alone and of RLS/OE (level 1)")
     bias.add_argument("--plant-data", metavar="DIR")
     bias.add_argument("--param", action="append", metavar="KEY=VALUE", help="anbdo-multiq parameter")
+    lim = sub.add_parser("limits", help="per simple step of a level: the dampings of a frozen Q that meet the "
+                                        "published DA and MA (no simulation; benchmark.limits)")
+    lim.add_argument("suite")
+    lim.add_argument("--algorithm", default="anbdo-multiq")
+    lim.add_argument("--param", action="append", metavar="KEY=VALUE", help="parameter of that algorithm")
+    lim.add_argument("--grid", default="0.9:0.98:0.005", metavar="LO:HI:STEP", help="per-tone dampings tried")
+    lim.add_argument("--plant-data", metavar="DIR")
+    lim.add_argument("--out", metavar="FILE", help="also write the table there")
     plot = sub.add_parser("plot", help="figures of one stored run (PNG and SVG), from runs.h5 only")
     plot.add_argument("run_id", metavar="RUN_ID", help="a run id (see 'show --list'), or a part matching one run")
     plot.add_argument("--results", default="results", metavar="DIR")
@@ -693,7 +734,7 @@ def main(argv: list[str] | None = None) -> int:
                     "plot": _cmd_plot, "report": _cmd_report, "show": _cmd_show, "compare": _cmd_compare,
                     "sweep": _cmd_sweep, "robustness": _cmd_robustness,
                     "check-algorithm": _cmd_check_algorithm,
-                    "readme-results": _cmd_readme_results}
+                    "readme-results": _cmd_readme_results, "limits": _cmd_limits}
         return commands[args.command](args)
     except BenchmarkError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -510,6 +510,24 @@ def _published_numbers(suite: str, tables: Mapping):
                        _decimals(chirp, key, row.get(key, 0.0)), lambda m: m.chirp())
 
 
+def simple_step_targets(suite: str, tables: Mapping | None = None) -> dict[tuple[float, ...], dict[str, Any]]:
+    """The published simulation row of every simple step of ``suite`` (its tones as the key):
+    ``da_db`` (a list, one per tone), ``max_amp_db``, ``t_ratio`` and ``ga_db`` as printed
+    (``None`` where the table has none). ``tables``: those of :func:`load_published` (default
+    the repository's transcription)."""
+    if suite not in SUITE_TABLES:
+        raise UnknownNameError("published suite", suite, sorted(SUITE_TABLES))
+    tables = load_published()["tables"] if tables is None else tables
+    out = {}
+    for row in tables[SUITE_TABLES[suite][1]]["simulation"]:
+        da = row.get("da_db")
+        out[_numbers(row.get("freq"))] = {
+            "da_db": [float(v) for v in (da if isinstance(da, list) else [da])] if da is not None else None,
+            **{key: (None if row.get(key) is None else float(row[key]))
+               for key in ("max_amp_db", "t_ratio", "ga_db")}}
+    return out
+
+
 def _verdict_section(frame: pd.DataFrame | None, suite: str, tables: Mapping) -> str:
     """Markdown: per published simulation number, the reproduction, the best entry and the verdict."""
     _, step_name, level = SUITE_TABLES[suite]

@@ -44,8 +44,8 @@ from .simulate import LoopInputs, loop_inputs, open_loop, simulate
 from .store import STORE_NAME, TraceStore, git_commit, run_id, sweep_lock
 from .executors import Executor, InProcessExecutor
 
-__all__ = ["AlgorithmChoice", "RunConfig", "run_suite", "run_test", "resolve_plant", "PUBLISHED_SUITES",
-           "RunTask", "RunContext", "RunOutcome", "execute_task", "task_group", "warm_task"]
+__all__ = ["AlgorithmChoice", "open_loop_records", "RunConfig", "run_suite", "run_test", "resolve_plant",
+           "PUBLISHED_SUITES", "RunTask", "RunContext", "RunOutcome", "execute_task", "task_group", "warm_task"]
 
 PUBLISHED_SUITES = ("level1", "level2", "level3")
 """Suites with published results (Chen & Tomizuka 2013) written beside the summary as ``published.md``."""
@@ -128,6 +128,12 @@ def _prepare(plant: Plant, test: TestSpec, seed: int) -> _TestData:
     y_nrro = None if nrro_inputs is None else open_loop(plant, nrro_inputs)
     return _TestData(inputs, open_loop(plant, inputs), open_loop(plant, noise_only), np.asarray(p, float),
                      y_nrro, nrro_inputs if y_nrro is not None and np.any(y_nrro) else None)
+
+
+def open_loop_records(plant: Plant, test: TestSpec, seed: int = 0) -> _TestData:
+    """The loop inputs and open-loop records of ``test`` on ``plant`` with root ``seed``, as
+    every run of it sees them: ``inputs``, ``y_ol`` (open loop), ``y_noise`` (the noise alone)."""
+    return _prepare(plant, test, seed)
 
 
 def _non_repeatable_inputs(plant: Plant, test: TestSpec, seed: int, noise: np.ndarray) -> LoopInputs | None:

@@ -636,6 +636,7 @@ class ANBDOBase(KernelAlgorithm):
         nq0 = (int(p["q0_blocks"]) if self.design == "multi" else
                int(p.get("fir_nyquist_zeros", 0)) if self.design == "fir" else 0)
         nblk = m + nq0 if self.design == "multi" else 1
+        self._frozen_loop = (nom, ctrl, m_sos_raw, int(m_delay), m, nq0, float(p["q_gain"]), fs)
 
         def samples(key):
             return max(1, int(round(p[key] * fs)))
@@ -744,6 +745,32 @@ class ANBDOBase(KernelAlgorithm):
         return K.anbdo_step, state
 
     # ------------------------------------------------------------------------------------------
+    def frozen_loop(self, tones_hz, alphas, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The loop with this observer's Q frozen at ``tones_hz`` (Hz) with dampings ``alphas``.
+
+        After :meth:`build` (``reset`` then ``kernel``): on ``w`` (rad/sample) the sensitivity
+        ``S = (1 - z^-m Q) / (1 + G_n C + Q Delta)`` from the disturbance at the output to the
+        residual (Fig. 2 of the 2013 seed; ``Delta = M G_n - z^-m`` with the inverse this
+        instance designed) and the return difference ``L = 1 + Q Delta / (1 + G_n C)``, whose
+        encirclements of 0 count the unstable closed-loop poles (Q, Delta and the baseline loop
+        are stable). The Q is the one the kernel runs (:func:`benchmark.qfilter.q_cascade`,
+        this design, ``m``, the Q0 blocks, ``q_gain``); ``alphas``: one per tone or one shared.
+        Exact while the estimates hold still: :mod:`benchmark.limits` scores it on a test.
+        """
+        if getattr(self, "_frozen_loop", None) is None:
+            raise ConfigError(f"algorithm {self.name}", "frozen_loop", "a built instance (reset, then kernel)")
+        nom, ctrl, m_sos, m_delay, m, nq0, q_gain, fs = self._frozen_loop
+        tones = np.atleast_1d(np.asarray(tones_hz, dtype=float))
+        al = np.broadcast_to(np.asarray(alphas, dtype=float), tones.shape).copy()
+        w = np.asarray(w, dtype=float)
+        zi, delta, base = _loop_responses(_key(nom.b), _key(nom.a), _key(m_sos), m_delay, _key(ctrl.b),
+                                          _key(ctrl.a), m, w)
+        qnum, qden, _ = qfilter.q_cascade(2.0 * np.pi * tones / fs, al, m, self.design,
+                                          q0_blocks=nq0 if self.design == "multi" else 0,
+                                          nyquist_zeros=nq0 if self.design == "fir" else 0)
+        q = q_gain * qfilter.q_cascade_response(qnum, qden, w, iir=self.design != "fir")
+        return (1.0 - zi ** m * q) / (base + q * delta), 1.0 + q * delta / base
+
     def info(self) -> dict[str, np.ndarray]:
         """Diagnostics of the last run: logs (one row every ``log_interval`` samples) and counts.
 

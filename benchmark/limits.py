@@ -1,0 +1,176 @@
+"""What a disturbance observer's Q can reach on a benchmark test when its estimates are exact.
+
+Once the frequency estimates have settled, the observer of Chen & Tomizuka is a linear
+time-invariant loop: the residual is ``S y_ol`` with ``S = (1 - z^-m Q) / (1 + G_n C + Q Delta)``
+(:meth:`benchmark.algorithms.anbdo.ANBDOBase.frozen_loop`; the open-loop record ``y_ol`` of the
+test, its tones and its noise). The steady-state numbers of a simple step (GA, DA, MA over the
+protocol's windows) then follow from ``S`` alone, without a simulation: this module filters the
+test's own open-loop record by ``S`` (in the frequency domain, zero-padded to four times the
+record, i.e. the linear convolution for any ``S`` whose impulse response dies out within three
+records) and scores it with :func:`benchmark.scoring.score_test`, the runner's scoring.
+
+It answers "can any damping of this Q design meet these numbers on this test?": with the Q
+frozen at the true tones, the simulated loop and this evaluation agree to the printed digits on
+the official models (``tests/test_limits.py``), so a grid over the per-tone dampings maps the
+design's reach. A damping whose loop is unstable (the return difference ``L = 1 + Q Delta /
+(1 + G_n C)`` encircles 0; Q, Delta and the baseline loop being stable) is not scored. What this
+cannot show: the transient numbers (T ratio, the 3-s energy), which depend on the adaptation.
+
+``python -m benchmark limits level2`` prints, per simple step of a level, how many dampings of
+the grid meet the published DA of every tone and the published MA, and the best margin.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigError
+from .registry import make_algorithm
+from .runner import AlgorithmChoice, effective_params, resolve_plant, open_loop_records
+from .scenarios import Suite, TestSpec
+from .scoring import score_test
+
+__all__ = ["FrozenTest", "filter_by_response", "encirclements", "frozen_test", "reach", "format_reach"]
+
+PAD = 4
+"""The record is zero-padded to this many times its length before the frequency-domain filter."""
+
+
+def filter_by_response(x: np.ndarray, response) -> np.ndarray:
+    """``x`` filtered by the LTI system of frequency response ``response(w)`` (rad/sample).
+
+    The product of the spectra on the grid of a ``PAD``-times zero-padded FFT: the linear
+    convolution with the impulse response truncated at ``(PAD - 1) len(x)`` samples (exact to
+    rounding for a stable response that has decayed by then).
+    """
+    x = np.asarray(x, dtype=float)
+    return _filter_on_grid(x, response(_grid(x.size)))
+
+
+def _grid(n: int) -> np.ndarray:
+    """``w`` (rad/sample) of the ``rfft`` of a record of ``n`` samples zero-padded ``PAD`` times."""
+    return 2.0 * np.pi * np.fft.rfftfreq(PAD * n)
+
+
+def _filter_on_grid(x: np.ndarray, h: np.ndarray) -> np.ndarray:
+    n_fft = PAD * x.size
+    return np.fft.irfft(np.fft.rfft(x, n_fft) * h, n_fft)[:x.size]
+
+
+def encirclements(return_difference: np.ndarray) -> int:
+    """Encirclements of 0 by a real-coefficient ``L(e^jw)`` sampled on ``0 <= w <= pi``
+    (clockwise negative): twice the phase change over the half circle, in turns."""
+    phase = np.unwrap(np.angle(np.asarray(return_difference)))
+    return int(round((phase[-1] - phase[0]) / math.pi))
+
+
+@dataclass(frozen=True)
+class FrozenTest:
+    """A test's open-loop records and a built observer, ready for frozen-Q evaluations."""
+
+    suite: Suite
+    test: TestSpec
+    fs: float
+    y_ol: np.ndarray
+    y_noise: np.ndarray
+    algorithm: object
+
+    def evaluate(self, alphas) -> dict:
+        """The scored row (``score_test``'s columns) with the Q frozen at the test's tones and
+        dampings ``alphas`` (one per tone or one shared), plus ``encirclements``; an unstable
+        loop gives only ``encirclements`` and ``stable = False``."""
+        s, ret = self.algorithm.frozen_loop(self.test.da_tones_hz, alphas, _grid(self.y_ol.size))
+        turns = encirclements(ret)
+        if turns != 0:
+            return {"stable": False, "encirclements": turns}
+        y_cl = _filter_on_grid(self.y_ol, s)
+        row = score_test(self.test, self.fs, self.y_ol, y_cl, self.y_noise, self.suite.specification,
+                         self.suite.metrics)
+        row.update(stable=True, encirclements=0)
+        return row
+
+
+def frozen_test(suite: Suite, test_id: str, algorithm: str = "anbdo-multiq", params: Mapping | None = None, *,
+                plant=None, plant_data: str | None = None, seed: int = 0) -> FrozenTest:
+    """The observer ``algorithm`` (with the suite's defaults for it, then ``params``) built for
+    the loop of the suite's plant, and the open-loop records of its simple step ``test_id``."""
+    test = suite.test(test_id)
+    if test.kind != "simple_step":
+        raise ConfigError(f"suite {suite.name}", test_id, "a simple-step test (frozen tones)")
+    plant = resolve_plant(suite, plant, plant_data)
+    algo = make_algorithm(algorithm, **effective_params(suite, AlgorithmChoice(algorithm, dict(params or {})), test))
+    if not hasattr(algo, "frozen_loop"):
+        raise ConfigError(f"algorithm {algorithm}", "frozen_loop", "a disturbance observer with a frozen-Q loop")
+    records = open_loop_records(plant, test, seed)
+    algo.reset(plant.loop_context(records.y_ol.size, seed))
+    algo.kernel()
+    return FrozenTest(suite, test, float(plant.fs), records.y_ol, records.y_noise, algo)
+
+
+def _column(row: Mapping, *names: str) -> float:
+    for name in names:
+        if name in row and row[name] is not None and np.isfinite(row[name]):
+            return float(row[name])
+    return math.nan
+
+
+def reach(suite: Suite, targets: Mapping[tuple[float, ...], Mapping], grid: Sequence[float],
+          algorithm: str = "anbdo-multiq", params: Mapping | None = None, *, plant=None,
+          plant_data: str | None = None, seed: int = 0) -> list[dict]:
+    """Per simple step of ``suite`` with a target: the dampings of ``grid`` (per tone, every
+    combination) that meet the target DA of every tone and its MA with the Q frozen at the tones.
+
+    ``targets[tones] = {"da_db": [...], "max_amp_db": x}`` (e.g.
+    :func:`benchmark.published.simple_step_targets`). Returns one row per test: ``feasible``
+    (count of stable grid points meeting every target), ``stable`` (count of stable ones),
+    ``points``, ``margin_db`` (the best over the stable points of the smallest of
+    ``DA_i - target_i`` and ``target MA - MA``; >= 0 means met), ``alphas`` at that point, its
+    ``da_db`` (list) and ``ma_db``, and the measured columns' names used (``da_<i>_exact_db``,
+    ``ma_exact_db``: the authors' windows).
+    """
+    plant = resolve_plant(suite, plant, plant_data)
+    grid = [float(a) for a in grid]
+    rows = []
+    for test in suite.tests:
+        if test.kind != "simple_step" or tuple(test.da_tones_hz) not in targets:
+            continue
+        target = targets[tuple(test.da_tones_hz)]
+        da_t = np.asarray(target["da_db"], dtype=float)
+        ma_t = float(target["max_amp_db"])
+        frozen = frozen_test(suite, test.test_id, algorithm, params, plant=plant, seed=seed)
+        n = len(test.da_tones_hz)
+        best, feasible, stable, points = None, 0, 0, 0
+        for alphas in itertools.product(grid, repeat=n):
+            points += 1
+            row = frozen.evaluate(np.array(alphas))
+            if not row["stable"]:
+                continue
+            stable += 1
+            da = np.array([_column(row, f"da_{i + 1}_exact_db", f"da_{i + 1}_db") for i in range(n)])
+            ma = _column(row, "ma_exact_db", "ma_db")
+            margin = float(min(np.min(da - da_t), ma_t - ma))
+            feasible += margin >= 0.0
+            if best is None or margin > best["margin_db"]:
+                best = {"margin_db": margin, "alphas": list(alphas), "da_db": da.tolist(), "ma_db": ma}
+        rows.append({"test_id": test.test_id, "tones_hz": list(test.da_tones_hz), "points": points,
+                     "stable": stable, "feasible": feasible, "target_da_db": da_t.tolist(),
+                     "target_ma_db": ma_t, **(best or {"margin_db": math.nan, "alphas": [], "da_db": [],
+                                                       "ma_db": math.nan})})
+    return rows
+
+
+def format_reach(rows: Sequence[Mapping]) -> str:
+    """Markdown table of :func:`reach`'s rows."""
+    lines = ["| test | target DA / MA (dB) | stable / points | meet all | best margin | at alphas | DA / MA there |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        target = " / ".join(f"{v:.2f}" for v in r["target_da_db"]) + f"; {r['target_ma_db']:.2f}"
+        there = (" / ".join(f"{v:.2f}" for v in r["da_db"]) + f"; {r['ma_db']:.2f}") if r["da_db"] else "-"
+        alphas = ", ".join(f"{a:.4g}" for a in r["alphas"]) or "-"
+        lines.append(f"| {r['test_id']} | {target} | {r['stable']} / {r['points']} | {r['feasible']} | "
+                     f"{r['margin_db']:+.2f} | {alphas} | {there} |")
+    return "\n".join(lines)

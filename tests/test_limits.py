@@ -1,0 +1,83 @@
+"""benchmark.limits: the frozen-Q evaluation of a simple step, held to the simulator."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from benchmark.cli import main
+from benchmark.errors import ConfigError
+from benchmark.limits import encirclements, filter_by_response, frozen_test
+from benchmark.published import simple_step_targets
+from benchmark.registry import load_plant, make_algorithm
+from benchmark.runner import open_loop_records
+from benchmark.scenarios import load_suite
+from benchmark.scoring import score_test
+from benchmark.simulate import simulate
+
+
+def test_filter_by_response_is_the_linear_convolution():
+    """A stable second-order section by its frequency response equals ``lfilter``."""
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal(4000)
+    b, a = [0.2, -0.1, 0.05], [1.0, -1.6, 0.9]
+
+    def response(w):
+        return signal.freqz(b, a, worN=w)[1]
+
+    np.testing.assert_allclose(filter_by_response(x, response), signal.lfilter(b, a, x), atol=1e-10)
+
+
+def test_encirclements_of_a_first_order_return_difference():
+    """``L = 1 - c z^-1`` encircles 0 once (clockwise) when its zero ``c`` is outside the unit circle."""
+    w = np.linspace(0.0, np.pi, 2001)
+    assert encirclements(1.0 - 2.0 * np.exp(-1j * w)) == -1
+    assert encirclements(1.0 - 0.5 * np.exp(-1j * w)) == 0
+    assert encirclements((1.0 - 2.0 * np.exp(-1j * w)) * (1.0 - 3.0 * np.exp(-1j * w))) == -2
+
+
+def test_published_simple_step_targets():
+    t = simple_step_targets("level2")
+    assert t[(75.0, 95.0)]["da_db"] == [49.84, 43.08] and t[(75.0, 95.0)]["max_amp_db"] == 4.87
+    assert simple_step_targets("level1")[(90.0,)]["da_db"] == [45.83]
+    assert len(simple_step_targets("level3")) == 4
+
+
+def test_frozen_loop_needs_a_built_instance_and_a_simple_step():
+    with pytest.raises(ConfigError, match="built instance"):
+        make_algorithm("anbdo-multiq").frozen_loop([70.0], 0.95, np.linspace(0.1, 3.0, 8))
+    with pytest.raises(ConfigError, match="simple-step"):
+        frozen_test(load_suite("level1"), "chirp-50to95", plant=load_plant(own_model=True))
+
+
+@pytest.mark.official
+def test_frozen_evaluation_equals_the_simulated_loop_with_q_frozen(gipsa_dir):
+    """anbdo-multiq with adaptation off and Q at the true tones (75, 95 Hz, level 2): the
+    simulated loop and the frozen-Q evaluation score alike (DA, MA of the authors' windows, GA);
+    alpha 0.93 is unstable there (two encirclements), as the simulation saturates."""
+    suite = load_suite("level2")
+    plant = load_plant("gipsa-active-suspension", str(gipsa_dir))
+    test = suite.test("step-75-95")
+    records = open_loop_records(plant, test, 0)
+    algo = make_algorithm("anbdo-multiq", n=2, adapt=False, init_hz=(75.0, 95.0))
+    sim = score_test(test, plant.fs, records.y_ol, simulate(plant, algo, records.inputs).y, records.y_noise,
+                     suite.specification, suite.metrics)
+    frozen = frozen_test(suite, "step-75-95", plant=plant)
+    row = frozen.evaluate(0.96)                       # n = 2: the suite's tones and alpha 0.96
+    assert row["stable"]
+    for col in ("da_1_exact_db", "da_2_exact_db", "ma_exact_db", "ga_db", "da_min_db"):
+        assert row[col] == pytest.approx(sim[col], abs=1e-3), col
+    assert row["da_2_exact_db"] == pytest.approx(39.08, abs=0.01)
+    assert frozen.evaluate(0.93) == {"stable": False, "encirclements": -2}
+
+
+@pytest.mark.official
+def test_limits_cli_prints_the_reach_of_a_grid(gipsa_dir, capsys, tmp_path):
+    out = tmp_path / "limits.md"
+    assert main(["limits", "level2", "--grid", "0.96:0.96:0.01", "--plant-data", str(gipsa_dir),
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    line = next(x for x in text.splitlines() if x.startswith("| step-75-95"))
+    assert "| 1 / 1 | 0 |" in line and "0.96" in line
+    assert out.read_text() == text
+    assert main(["limits", "level2", "--grid", "0.9:x"]) == 2
