@@ -564,6 +564,10 @@ def _verdict_section(frame: pd.DataFrame | None, suite: str, tables: Mapping) ->
 #: simple step, the chirp's max e and E(e^2)) and GA within ``TARGET_GA_SLACK_DB`` (the noise-only ceiling bounds it).
 TARGET_KEYS = ("ga_db", "da_db", "max_amp_db", "t_ratio", "max_e_up", "max_e_down", "ms_up", "ms_down")
 TARGET_GA_SLACK_DB = 0.3
+#: The observers whose target cells ``published.md`` shows (each when the table has its rows): the
+#: issue's ``anbdo-multiq`` and the direct-Q design, the one whose Q can reach every DA and MA
+#: cell (``python -m benchmark limits``).
+TARGET_ALGORITHMS = ("anbdo-multiq", "anbdo-directq")
 
 
 def _target_met(key: str, published: float, value: float | None, dec: int) -> bool | None:
@@ -609,7 +613,7 @@ def _targets_section(frame: pd.DataFrame | None, suite: str, tables: Mapping, al
     summary = "; ".join(f"`{label}` meets {a} of {n}" for label, (a, n) in met.items())
     return "\n".join([title, "",
                       "Issue 14's targets with the algorithm's defaults (and any margin runs of it in this table, e.g. "
-                      "`--param anbdo-multiq.alpha_scale=0.998`): DA, MA and T ratio of every simple step and the "
+                      f"`--param {algorithm}.alpha_scale=0.998`): DA, MA and T ratio of every simple step and the "
                       "chirp's max e and E(e²) at least as good as published (at the printed precision), GA within "
                       f"{TARGET_GA_SLACK_DB:g} dB of it, its noise-only ceiling (`ga_noise_only_db`: GA with no "
                       f"residual disturbance) beside it. {summary}.", "", _table(header, lines), ""])
@@ -729,7 +733,9 @@ def write_published(folder: Path | str, frame: pd.DataFrame, suite: str,
     if reproduction and reproduction != algorithm and _has_rows(frame, reproduction):
         text += "\n" + published_comparison(frame, suite, reproduction)
     tables = load_published()["tables"]
-    text += "\n" + _targets_section(frame, suite, tables, algorithm)
+    for target in dict.fromkeys((algorithm, *TARGET_ALGORITHMS)):
+        if target == algorithm or _has_rows(frame, target):
+            text += "\n" + _targets_section(frame, suite, tables, target)
     text += "\n" + _verdict_section(frame, suite, tables)
     atomic_write_text(path, text)
     return path

@@ -376,6 +376,20 @@ def test_targets_section_marks_every_target_cell():
     assert "max e |" not in text and "‖e‖²" not in text                                # not targets
 
 
+def test_published_md_has_a_targets_section_per_target_observer_with_rows(tmp_path):
+    """anbdo-multiq's section always; anbdo-directq's when the table has its rows, with its own cells."""
+    from benchmark.published import write_published
+    direct = {**LEVEL1[0], "algorithm": "anbdo-directq", "algorithm_label": "anbdo-directq", "da_1_db": 55.0}
+    text = write_published(tmp_path, _frame([LEVEL1[0], direct]), "level1").read_text()
+    multi_at = text.index("## Targets (issue 14): `anbdo-multiq`")
+    direct_at = text.index("## Targets (issue 14): `anbdo-directq`")
+    assert multi_at < direct_at < text.index("## Verdicts")
+    assert _cells(text, "75 Hz DA", after="## Targets (issue 14): `anbdo-directq`")[2] == "55.00 ✓"
+    assert "`--param anbdo-directq.alpha_scale=0.998`" in text[direct_at:]
+    alone = write_published(tmp_path, _frame([LEVEL1[0]]), "level1").read_text()
+    assert "`anbdo-directq`" not in alone.split("## Verdicts")[0]
+
+
 # ---------------------------------------------------------------------------
 # the README's results block (python -m benchmark readme-results)
 
