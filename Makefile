@@ -49,8 +49,8 @@ run-wafer: $(STAMP)
 # Issue 14's reach of the observer's Q designs (benchmark.limits): per simple step of levels 2 and 3,
 # the per-tone dampings of a Q frozen at the true tones that meet the published DA and MA, scored on
 # the tests' own open-loop records without a simulation (about 10 min); $(OUT)/limits/<level>-<algorithm>.md.
-LIMIT_RUNS := level2:anbdo-multiq:0.9:0.98:0.005 level2:anbdo-directq:0.9:0.99:0.005 \
-              level3:anbdo-multiq:0.9:0.98:0.01 level3:anbdo-directq:0.9:0.99:0.01
+LIMIT_RUNS := level2:anbdo-multiq:0.9:0.99:0.005 level2:anbdo-directq:0.9:0.99:0.005 \
+              level3:anbdo-multiq:0.9:0.99:0.01 level3:anbdo-directq:0.9:0.99:0.01
 run-limits: $(STAMP)
 	@set -e; for run in $(LIMIT_RUNS); do \
 	  set -- $$(echo $$run | tr ':' ' '); \
