@@ -8,7 +8,7 @@ RUN_ARGS ?=
 
 HDD_CASES := hdd-vcm hdd-vcm-lt hdd-vcm-ht
 
-.PHONY: run-limits install run-level1 run-level2 run-level3 run-all run-wafer run-hdd run-hdd-quick run-hdd-check run-robustness check check-algorithm test unit bench list clean report compare readme
+.PHONY: install run-level1 run-level2 run-level3 run-all run-wafer run-hdd run-hdd-quick run-hdd-check run-limits run-robustness check check-algorithm test unit bench list clean report compare readme
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -48,7 +48,7 @@ run-wafer: $(STAMP)
 
 # Issue 14's reach of the observer's Q designs (benchmark.limits): per simple step of levels 2 and 3,
 # the per-tone dampings of a Q frozen at the true tones that meet the published DA and MA, scored on
-# the tests' own open-loop records without a simulation (about 10 min); $(OUT)/limits/<level>-<algorithm>.md.
+# the tests' own open-loop records without a simulation (about 5 min); $(OUT)/limits/<level>-<algorithm>.md.
 LIMIT_RUNS := level2:anbdo-multiq:0.9:0.99:0.005 level2:anbdo-directq:0.9:0.99:0.005 \
               level3:anbdo-multiq:0.9:0.99:0.01 level3:anbdo-directq:0.9:0.99:0.01
 run-limits: $(STAMP)

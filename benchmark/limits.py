@@ -24,7 +24,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -56,9 +56,11 @@ def _grid(n: int) -> np.ndarray:
     return 2.0 * np.pi * np.fft.rfftfreq(PAD * n)
 
 
-def _filter_on_grid(x: np.ndarray, h: np.ndarray) -> np.ndarray:
+def _filter_on_grid(x: np.ndarray, h: np.ndarray, spectrum: np.ndarray | None = None) -> np.ndarray:
+    """``x`` filtered by ``h`` given on :func:`_grid` (``spectrum``: ``x``'s padded rfft, if kept)."""
     n_fft = PAD * x.size
-    return np.fft.irfft(np.fft.rfft(x, n_fft) * h, n_fft)[:x.size]
+    spectrum = np.fft.rfft(x, n_fft) if spectrum is None else spectrum
+    return np.fft.irfft(spectrum * h, n_fft)[:x.size]
 
 
 def encirclements(return_difference: np.ndarray) -> int:
@@ -78,16 +80,26 @@ class FrozenTest:
     y_ol: np.ndarray
     y_noise: np.ndarray
     algorithm: object
+    _w: np.ndarray = field(init=False, repr=False)
+    _spectrum: np.ndarray = field(init=False, repr=False)
+    _responses: tuple = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        # what every evaluation shares: the grid, the record's spectrum and the loop without Q
+        w = _grid(self.y_ol.size)
+        object.__setattr__(self, "_w", w)
+        object.__setattr__(self, "_spectrum", np.fft.rfft(self.y_ol, PAD * self.y_ol.size))
+        object.__setattr__(self, "_responses", self.algorithm.frozen_loop_responses(w))
 
     def evaluate(self, alphas) -> dict:
         """The scored row (``score_test``'s columns) with the Q frozen at the test's tones and
         dampings ``alphas`` (one per tone or one shared), plus ``encirclements``; an unstable
         loop gives only ``encirclements`` and ``stable = False``."""
-        s, ret = self.algorithm.frozen_loop(self.test.da_tones_hz, alphas, _grid(self.y_ol.size))
+        s, ret = self.algorithm.frozen_loop(self.test.da_tones_hz, alphas, self._w, self._responses)
         turns = encirclements(ret)
         if turns != 0:
             return {"stable": False, "encirclements": turns}
-        y_cl = _filter_on_grid(self.y_ol, s)
+        y_cl = _filter_on_grid(self.y_ol, s, self._spectrum)
         row = score_test(self.test, self.fs, self.y_ol, y_cl, self.y_noise, self.suite.specification,
                          self.suite.metrics)
         row.update(stable=True, encirclements=0)
@@ -103,7 +115,7 @@ def frozen_test(suite: Suite, test_id: str, algorithm: str = "anbdo-multiq", par
         raise ConfigError(f"suite {suite.name}", test_id, "a simple-step test (frozen tones)")
     plant = resolve_plant(suite, plant, plant_data)
     algo = make_algorithm(algorithm, **effective_params(suite, AlgorithmChoice(algorithm, dict(params or {})), test))
-    if not hasattr(algo, "frozen_loop"):
+    if not hasattr(algo, "frozen_loop_responses"):
         raise ConfigError(f"algorithm {algorithm}", "frozen_loop", "a disturbance observer with a frozen-Q loop")
     records = open_loop_records(plant, test, seed)
     algo.reset(plant.loop_context(records.y_ol.size, seed))
@@ -128,9 +140,9 @@ def reach(suite: Suite, targets: Mapping[tuple[float, ...], Mapping], grid: Sequ
     :func:`benchmark.published.simple_step_targets`). Returns one row per test: ``feasible``
     (count of stable grid points meeting every target), ``stable`` (count of stable ones),
     ``points``, ``margin_db`` (the best over the stable points of the smallest of
-    ``DA_i - target_i`` and ``target MA - MA``; >= 0 means met), ``alphas`` at that point, its
-    ``da_db`` (list) and ``ma_db``, and the measured columns' names used (``da_<i>_exact_db``,
-    ``ma_exact_db``: the authors' windows).
+    ``DA_i - target_i`` and ``target MA - MA``; >= 0 means met), ``alphas`` at that point and its
+    ``da_db`` (list) and ``ma_db`` (the columns ``da_<i>_exact_db``, ``ma_exact_db``: the authors'
+    windows), with the targets ``target_da_db``, ``target_ma_db``.
     """
     plant = resolve_plant(suite, plant, plant_data)
     grid = [float(a) for a in grid]

@@ -745,7 +745,17 @@ class ANBDOBase(KernelAlgorithm):
         return K.anbdo_step, state
 
     # ------------------------------------------------------------------------------------------
-    def frozen_loop(self, tones_hz, alphas, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def frozen_loop_responses(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(z^-1, Delta, 1 + G_n C)`` on ``w`` (rad/sample) for this built instance: what
+        :meth:`frozen_loop` needs besides Q, the same for every tone set and damping."""
+        if getattr(self, "_frozen_loop", None) is None:
+            raise ConfigError(f"algorithm {self.name}", "frozen_loop", "a built instance (reset, then kernel)")
+        nom, ctrl, m_sos, m_delay, m = self._frozen_loop[:5]
+        return _loop_responses(_key(nom.b), _key(nom.a), _key(m_sos), m_delay, _key(ctrl.b), _key(ctrl.a), m,
+                               np.asarray(w, dtype=float))
+
+    def frozen_loop(self, tones_hz, alphas, w: np.ndarray,
+                    responses: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The loop with this observer's Q frozen at ``tones_hz`` (Hz) with dampings ``alphas``.
 
         After :meth:`build` (``reset`` then ``kernel``): on ``w`` (rad/sample) the sensitivity
@@ -756,15 +766,13 @@ class ANBDOBase(KernelAlgorithm):
         are stable). The Q is the one the kernel runs (:func:`benchmark.qfilter.q_cascade`,
         this design, ``m``, the Q0 blocks, ``q_gain``); ``alphas``: one per tone or one shared.
         Exact while the estimates hold still: :mod:`benchmark.limits` scores it on a test.
+        ``responses``: :meth:`frozen_loop_responses` on ``w``, when the caller keeps them.
         """
-        if getattr(self, "_frozen_loop", None) is None:
-            raise ConfigError(f"algorithm {self.name}", "frozen_loop", "a built instance (reset, then kernel)")
-        nom, ctrl, m_sos, m_delay, m, nq0, q_gain, fs = self._frozen_loop
+        zi, delta, base = self.frozen_loop_responses(w) if responses is None else responses
+        m, nq0, q_gain, fs = self._frozen_loop[4:]
         tones = np.atleast_1d(np.asarray(tones_hz, dtype=float))
         al = np.broadcast_to(np.asarray(alphas, dtype=float), tones.shape).copy()
         w = np.asarray(w, dtype=float)
-        zi, delta, base = _loop_responses(_key(nom.b), _key(nom.a), _key(m_sos), m_delay, _key(ctrl.b),
-                                          _key(ctrl.a), m, w)
         qnum, qden, _ = qfilter.q_cascade(2.0 * np.pi * tones / fs, al, m, self.design,
                                           q0_blocks=nq0 if self.design == "multi" else 0,
                                           nyquist_zeros=nq0 if self.design == "fir" else 0)
