@@ -159,6 +159,13 @@ def _check_alpha(alpha: float) -> float:
     return a
 
 
+def _check_q0_alpha(q0_alpha: float) -> float:
+    """``q0_alpha`` as a float after checking ``0 <= q0_alpha < 1`` (0: the tones' own damping)."""
+    if isinstance(q0_alpha, bool) or not isinstance(q0_alpha, numbers.Real) or not 0.0 <= q0_alpha < 1.0:
+        raise ValueError(f"q0_alpha must be 0 (the tones' damping) or in (0, 1), got {q0_alpha!r}")
+    return float(q0_alpha)
+
+
 def _check_tone_alpha(alpha, n: int):
     """``alpha`` as a float (shared) or as an array of ``n`` per-tone values, each in ``(0, 1)``."""
     if np.ndim(alpha) == 0:
@@ -329,8 +336,8 @@ def _identity_blocks() -> Blocks:
 # update; the design functions of this module call them too and only factor
 # or expand what they return. A Q filter is held as a cascade of ``nblk``
 # blocks: block ``b`` is the FIR numerator ``qnum[b, :]`` (ascending z^-1)
-# followed, for the IIR designs, by the ``n`` per-tone all-pole sections
-# ``1 + qden[i, 0] z^-1 + qden[i, 1] z^-2`` (FIR: no sections). They write
+# followed, for the IIR designs, by its ``n`` per-tone all-pole sections
+# ``1 + qden[b, i, 0] z^-1 + qden[b, i, 1] z^-2`` (FIR: no sections). They write
 # into arrays they are given and never allocate, so they are compiled without
 # numba's reference counting (``_nrt=False``), as the observer's kernel is.
 DESIGN_CODES = {"multi": 0, "direct": 1, "fir": 2}
@@ -392,7 +399,7 @@ def q_k_slice(n: int, m: int, nyquist_zeros: int = 0) -> slice:
 
 
 @numba.njit(cache=True, _nrt=False)
-def q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work, per_tone, aq, aqpoly):
+def q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work, per_tone, aq, aqpoly, alpha0):
     """Coefficients of the Q cascade from the tones ``x_i = 2 cos(omega_i)``.
 
     Parameters
@@ -412,8 +419,9 @@ def q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work, per_ton
     qnum : ndarray, shape (nblk, L)
         Out: FIR numerator of each block (multi-Q: ``m`` blocks Q1 then ``nq0`` blocks
         Q0; direct-Q and FIR: one block).
-    qden : ndarray, shape (n, 2)
-        Out: per-tone denominators ``(-alpha_i x_i, alpha_i^2)``.
+    qden : ndarray, shape (nblk, n, 2)
+        Out: per block, per-tone denominators ``(-alpha_i x_i, alpha_i^2)`` (the Q0 blocks
+        of a multi-Q with ``alpha0 > 0``: ``(-alpha0 x_i, alpha0^2)``).
     work : ndarray
         Scratch of :func:`q_work_size` entries (the Diophantine ``K`` is left at
         :func:`q_k_slice`).
@@ -421,6 +429,9 @@ def q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work, per_ton
         1: tone ``i`` has its own damping ``aq[i]``; 0: every tone has ``alpha``.
     aq, aqpoly : ndarray
         Per-tone dampings; out: ``A_Q`` when ``per_tone = 1``.
+    alpha0 : float
+        multi-Q: damping of the Q0 blocks, shared by the tones (``0``: each tone's own
+        damping, as the Q1 blocks); ignored by the other designs.
 
     Notes
     -----
@@ -429,23 +440,27 @@ def q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work, per_ton
     (``b_n = 0`` exactly); per tone ``b_{i-1} = c_i - a_i`` and ``b_i = c_i - k0 a_i``
     with ``c_i`` the coefficients of ``A_Q`` and ``k0 = prod aq_i``. direct-Q: ``B_Q`` of
     ``K A + z^-m B_Q = A_Q`` ([CT15] eq. 11). FIR: ``(1 - K A) / z^-m`` with
-    ``K = [1/A]_m`` ([CT15] eq. 4), optionally with ``nq0`` zeros at z = -1.
+    ``K = [1/A]_m`` ([CT15] eq. 4), optionally with ``nq0`` zeros at z = -1. A multi-Q
+    with ``alpha0 > 0`` has Q0 blocks ``1 - alpha0^n A/A(alpha0 z^-1)`` of their own
+    (numerator ``(alpha0^i - alpha0^n) a_i``): a narrow Q0 behind wide Q1 notches.
     """
     deg = 2 * n
     tone_poly(x, n, apoly)
     if per_tone == 1:
         damped_tone_poly(x, aq, n, aqpoly)
+    for b in range(qnum.shape[0]):
+        own_q0 = design == 0 and alpha0 > 0.0 and b >= m
         for i in range(n):
-            qden[i, 0] = -aq[i] * x[i]
-            qden[i, 1] = aq[i] * aq[i]
-    else:
-        for i in range(n):
-            qden[i, 0] = -alpha * x[i]
-            qden[i, 1] = alpha * alpha
+            a_i = alpha0 if own_q0 else aq[i] if per_tone == 1 else alpha
+            qden[b, i, 0] = -a_i * x[i]
+            qden[b, i, 1] = a_i * a_i
     for b in range(qnum.shape[0]):     # qnum[:, :] = 0 without a view
         for j in range(qnum.shape[1]):
             qnum[b, j] = 0.0
-    if design == 0 and per_tone == 1:
+    if design != 0:
+        diophantine_numerator(n, m, design, nq0, alpha, apoly, qnum, work, per_tone, aqpoly)
+        return
+    if per_tone == 1:
         k0 = 1.0
         for i in range(n):
             k0 *= aq[i]
@@ -455,11 +470,10 @@ def q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work, per_ton
                     qnum[b, i - 1] = aqpoly[i] - apoly[i]
             for b in range(m, m + nq0):
                 qnum[b, i] = aqpoly[i] - k0 * apoly[i]
-        return
-    if design == 0:
-        multi_q_numerators(n, m, nq0, alpha, apoly, qnum)
     else:
-        diophantine_numerator(n, m, design, nq0, alpha, apoly, qnum, work, per_tone, aqpoly)
+        multi_q_numerators(n, m, nq0, alpha, apoly, qnum)
+    if alpha0 > 0.0 and nq0 > 0:       # the Q0 blocks at their own damping
+        multi_q_numerators(n, 0, nq0, alpha0, apoly, qnum[m:])
 
 
 @numba.njit(cache=True, _nrt=False)
@@ -583,7 +597,8 @@ def _solve_small(a, b, nz):
 
 
 def q_cascade(omegas: ArrayLike, alpha: float | ArrayLike, m: int, design: Design = "multi",
-              q0_blocks: int = 0, nyquist_zeros: int = 0) -> tuple[FloatArray, FloatArray, FloatArray]:
+              q0_blocks: int = 0, nyquist_zeros: int = 0,
+              q0_alpha: float = 0.0) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The Q filter in the cascade form the observer runs (:func:`q_coefficients`).
 
     Parameters
@@ -599,12 +614,14 @@ def q_cascade(omegas: ArrayLike, alpha: float | ArrayLike, m: int, design: Desig
         Number of Q0 blocks (multi-Q).
     nyquist_zeros : int
         Zeros of Q at z = -1 (FIR).
+    q0_alpha : float
+        Damping of the Q0 blocks (multi-Q), in ``(0, 1)``; ``0`` (default): each tone's own.
 
     Returns
     -------
     (qnum, qden, k) : tuple of numpy.ndarray
-        Block numerators ``(nblk, L)``, per-tone denominators ``(n, 2)`` and the
-        Diophantine factor ``K`` (direct-Q and FIR; empty for multi-Q).
+        Block numerators ``(nblk, L)``, per-block per-tone denominators ``(nblk, n, 2)``
+        and the Diophantine factor ``K`` (direct-Q and FIR; empty for multi-Q).
     """
     w = _check_omegas(omegas, closed=True)
     if design not in DESIGN_CODES:
@@ -615,10 +632,10 @@ def q_cascade(omegas: ArrayLike, alpha: float | ArrayLike, m: int, design: Desig
     al = _check_tone_alpha(alpha, w.size)
     q = _check_count(q0_blocks, "q0_blocks")
     nz = _check_count(nyquist_zeros, "nyquist_zeros")
-    return _q_cascade(w, al, m, design, q, nz)
+    return _q_cascade(w, al, m, design, q, nz, _check_q0_alpha(q0_alpha))
 
 
-def _q_cascade(w: FloatArray, al, m: int, design: str, q0: int, nz: int):
+def _q_cascade(w: FloatArray, al, m: int, design: str, q0: int, nz: int, q0_alpha: float = 0.0):
     n = w.size
     per_tone = isinstance(al, np.ndarray)
     aq = al if per_tone else np.full(n, al)
@@ -626,10 +643,10 @@ def _q_cascade(w: FloatArray, al, m: int, design: str, q0: int, nz: int):
     nblk = m + q0 if code == 0 else 1
     nq0 = q0 if code == 0 else nz if code == 2 else 0
     qnum = np.zeros((nblk, 2 * n + 1 + (nz if code == 2 else 0)))
-    qden = np.zeros((n, 2))
+    qden = np.zeros((nblk, n, 2))
     work = np.zeros(q_work_size(n, m, nz if code == 2 else 0))
     q_coefficients(2.0 * np.cos(w), n, m, code, nq0, float(aq[0]), np.zeros(2 * n + 1), qnum, qden, work,
-                   int(per_tone), np.ascontiguousarray(aq, dtype=float), np.zeros(2 * n + 1))
+                   int(per_tone), np.ascontiguousarray(aq, dtype=float), np.zeros(2 * n + 1), float(q0_alpha))
     k = work[q_k_slice(n, m, nz if code == 2 else 0)].copy() if code else np.zeros(0)
     return qnum, qden, k
 
@@ -641,8 +658,9 @@ def q_cascade_response(qnum: ArrayLike, qden: ArrayLike, omegas_eval: ArrayLike,
     ----------
     qnum : array_like, shape (..., nblk, L)
         Block numerators (leading axes: a batch of filters).
-    qden : array_like, shape (..., n, 2)
-        Per-tone denominators, shared by every block (ignored when ``iir`` is False).
+    qden : array_like, shape (..., nblk, n, 2) or (..., n, 2)
+        Per-block per-tone denominators (as :func:`q_coefficients` leaves them), or one set
+        of per-tone denominators shared by every block (ignored when ``iir`` is False).
     omegas_eval : array_like
         1-D evaluation frequencies in rad/sample.
     iir : bool
@@ -658,11 +676,16 @@ def q_cascade_response(qnum: ArrayLike, qden: ArrayLike, omegas_eval: ArrayLike,
     num = np.zeros(qnum.shape[:-1] + zi.shape, dtype=complex)
     for j in range(qnum.shape[-1] - 1, -1, -1):        # Horner, per block
         num = num * zi + qnum[..., j, None]
-    h = np.prod(num, axis=-2)
-    if iir:
-        den = np.prod(1.0 + qden[..., 0, None] * zi + qden[..., 1, None] * zi * zi, axis=-2)
-        h = h / den ** qnum.shape[-2]
-    return h
+    if not iir:
+        return np.prod(num, axis=-2)
+    if qden.ndim == qnum.ndim + 1:       # per block
+        if np.all(qden == qden[..., :1, :, :]):
+            qden = qden[..., 0, :, :]    # every block on the same sections: the shared form (its rounding)
+        else:
+            den = np.prod(1.0 + qden[..., 0, None] * zi + qden[..., 1, None] * zi * zi, axis=-2)
+            return np.prod(num, axis=-2) / np.prod(den, axis=-2)
+    den = np.prod(1.0 + qden[..., 0, None] * zi + qden[..., 1, None] * zi * zi, axis=-2)
+    return np.prod(num, axis=-2) / den ** qnum.shape[-2]
 
 
 # --------------------------------------------------------------------------
@@ -978,7 +1001,7 @@ def _direct_q_blocks(w: FloatArray, al, m: int) -> Blocks:
     if m == 0:
         return _identity_blocks()
     qnum, qden, _ = _q_cascade(w, al, m, "direct", 0, 0)
-    return _blocks_from(qnum[0, : 2 * w.size], _den_sections(qden))
+    return _blocks_from(qnum[0, : 2 * w.size], _den_sections(qden[0]))
 
 
 def direct_q_sensitivity_blocks(omegas: ArrayLike, alpha: float, m: int) -> Blocks:
@@ -1041,7 +1064,7 @@ def q1_blocks(omegas: ArrayLike, alpha: float | ArrayLike) -> Blocks:
 
 def _q1_blocks(w: FloatArray, al) -> Blocks:
     qnum, qden, _ = _q_cascade(w, al, 1, "multi", 0, 0)
-    return _blocks_from(qnum[0, : 2 * w.size], _den_sections(qden))
+    return _blocks_from(qnum[0, : 2 * w.size], _den_sections(qden[0]))
 
 
 def q0_filter(omegas: ArrayLike, alpha: float | ArrayLike, k0: float | None = None) -> Filter:
@@ -1119,7 +1142,8 @@ def _q0_blocks(w: FloatArray, al, k0: float | None) -> Blocks:
     return blocks
 
 
-def multi_q(omegas: ArrayLike, alpha: float | ArrayLike, m: int, q0_blocks: int = 0) -> Filter:
+def multi_q(omegas: ArrayLike, alpha: float | ArrayLike, m: int, q0_blocks: int = 0,
+            q0_alpha: float = 0.0) -> Filter:
     """Multi-Q design ``Q = Q0^q0_blocks * Q1^m`` ([CT13] eqs. 18-20, [CT15] eq. 13).
 
     ``Q1`` is :func:`q1_filter` and ``Q0`` is :func:`q0_filter` with
@@ -1144,38 +1168,46 @@ def multi_q(omegas: ArrayLike, alpha: float | ArrayLike, m: int, q0_blocks: int 
         Delay to compensate (number of ``Q1`` blocks), ``>= 0``.
     q0_blocks : int, optional
         Number of cascaded ``Q0`` blocks, ``>= 0`` (default 0).
+    q0_alpha : float, optional
+        Damping of the ``Q0`` blocks, shared by the tones (``k0 = q0_alpha^n``); ``0``
+        (default): the tones' ``alpha``. A narrow ``Q0`` (``q0_alpha`` near 1) behind wide
+        ``Q1`` notches keeps ``|Q|`` small away from the tones ([CT13] section VII: "sharper
+        passbands"); ``1 - z^-m Q`` still vanishes at every tone.
 
     Returns
     -------
     (b, a) : tuple of numpy.ndarray
-        Expanded ``B_Q1^m B_Q0^q`` and ``A(alpha z^-1)^(m+q)``.  Use
-        :func:`multi_q_blocks` for anything numerical when ``alpha`` is near 1.
+        Expanded ``B_Q1^m B_Q0^q`` and ``A(alpha z^-1)^m A0^q`` (``A0 = A(q0_alpha z^-1)``,
+        or ``A(alpha z^-1)``).  Use :func:`multi_q_blocks` for anything numerical when
+        ``alpha`` is near 1.
     """
     w = _check_omegas(omegas)
     al = _check_tone_alpha(alpha, w.size)
     m = _check_count(m, "m")
     q = _check_count(q0_blocks, "q0_blocks")
+    a0 = _check_q0_alpha(q0_alpha)
     b1, aa = _q1(w, al)
-    b0, _ = _q0(w, al, None)
-    return _pmul(_ppow(b1, m), _ppow(b0, q)), _ppow(aa, m + q)
+    b0, a0a = _q0(w, a0 if a0 else al, None)
+    return _pmul(_ppow(b1, m), _ppow(b0, q)), _pmul(_ppow(aa, m), _ppow(a0a, q))
 
 
-def multi_q_blocks(omegas: ArrayLike, alpha: float | ArrayLike, m: int, q0_blocks: int = 0) -> Blocks:
+def multi_q_blocks(omegas: ArrayLike, alpha: float | ArrayLike, m: int, q0_blocks: int = 0,
+                   q0_alpha: float = 0.0) -> Blocks:
     """Cascade form of :func:`multi_q`: ``m`` copies of the ``Q1`` blocks then
     ``q0_blocks`` copies of the ``Q0`` blocks (``n`` blocks each)."""
     w = _check_omegas(omegas)
     al = _check_tone_alpha(alpha, w.size)
     m = _check_count(m, "m")
     q = _check_count(q0_blocks, "q0_blocks")
-    return _multi_q_blocks(w, al, m, q)
+    return _multi_q_blocks(w, al, m, q, _check_q0_alpha(q0_alpha))
 
 
-def _multi_q_blocks(w: FloatArray, al, m: int, q: int) -> Blocks:
+def _multi_q_blocks(w: FloatArray, al, m: int, q: int, q0_alpha: float = 0.0) -> Blocks:
     if m == 0 and q == 0:
         return _identity_blocks()
     blocks: Blocks = []
     q1 = _q1_blocks(w, al) if m else []
-    q0 = _q0_blocks(w, al, None) if q else []
+    q0 = _q0_blocks(w, q0_alpha if q0_alpha else al, None) if q else []
     for _ in range(m):
         blocks.extend((b.copy(), a.copy()) for b, a in q1)
     for _ in range(q):

@@ -211,21 +211,21 @@ def _q_response(x, aq, m=2, nq0=1, design=0, per_tone=1, alpha=0.93, n_w=2000):
     nn = 2 * n
     nblk = m + nq0 if design == 0 else 1
     qnum = np.zeros((nblk, nn + 1))
-    qden = np.zeros((n, 2))
+    qden = np.zeros((nblk, n, 2))
     work = np.zeros(qfilter.q_work_size(n, m))
     aqpoly = np.zeros(nn + 1)
     # the routine the kernel runs: per-tone alphas, or the shared alpha when the table is off
     qfilter.q_coefficients(x, n, m, design, nq0, alpha, np.zeros(nn + 1), qnum, qden, work, int(per_tone),
-                           np.asarray(aq, float), aqpoly)
+                           np.asarray(aq, float), aqpoly, 0.0)
     w = np.linspace(1e-3, np.pi, n_w)
     zi = np.exp(-1j * w)
-    den = np.ones_like(zi)
-    for i in range(n):
-        den = den * (1.0 + qden[i, 0] * zi + qden[i, 1] * zi ** 2)
     q = np.ones_like(zi)
     for b in range(nblk):
+        den = np.ones_like(zi)
+        for i in range(n):
+            den = den * (1.0 + qden[b, i, 0] * zi + qden[b, i, 1] * zi ** 2)
         q = q * np.polyval(qnum[b, ::-1], zi) / den
-    return q, qnum, qden, w
+    return q, qnum, qden[0], w
 
 
 def _kernel_q_at(x, aq, w, m=2, nq0=1):
@@ -233,17 +233,18 @@ def _kernel_q_at(x, aq, w, m=2, nq0=1):
     n = x.size
     nn = 2 * n
     qnum = np.zeros((m + nq0, nn + 1))
-    qden = np.zeros((n, 2))
+    qden = np.zeros((m + nq0, n, 2))
     qfilter.q_coefficients(x, n, m, 0, nq0, 0.9, np.zeros(nn + 1), qnum, qden, np.zeros(qfilter.q_work_size(n, m)),
-                           1, np.asarray(aq, float), np.zeros(nn + 1))
+                           1, np.asarray(aq, float), np.zeros(nn + 1), 0.0)
     zi = np.exp(-1j * np.asarray(w, float))
-    den = np.ones_like(zi)
-    for i in range(n):
-        den = den * (1.0 + qden[i, 0] * zi + qden[i, 1] * zi ** 2)
     q = np.ones_like(zi)
     for b in range(m + nq0):
+        den = np.ones_like(zi)
+        for i in range(n):
+            den = den * (1.0 + qden[b, i, 0] * zi + qden[b, i, 1] * zi ** 2)
         q = q * np.polyval(qnum[b, ::-1], zi) / den
-    return q, qden
+    assert np.all(qden == qden[:1])     # every block on the tones' sections
+    return q, qden[0]
 
 
 @pytest.mark.parametrize("tones,aq", [([63.0], [0.88]), ([55.0, 82.0], [0.9, 0.96]),
@@ -445,6 +446,32 @@ def test_inverse_band_defaults_to_the_plant_band_and_is_recorded():
     assert (p["inverse_lo_hz"], p["inverse_hi_hz"]) == (45.0, 110.0)
     with pytest.raises(ConfigError, match="inverse_lo_hz"):
         make_algorithm("anbdo-multiq", inverse_lo_hz=100.0, inverse_hi_hz=90.0)
+
+
+def test_q0_alpha_builds_the_kernel_q_and_is_refused_without_q0_blocks():
+    """q0_alpha: the Q0 blocks of the running Q sit at that damping (the kernel's per-block
+    sections), the Q1 blocks at the tones'; on a design or a setting without Q0 blocks it is
+    refused with a one-line error naming it."""
+    from benchmark.errors import ConfigError
+
+    algo = make_algorithm("anbdo-multiq", n=1, adapt=False, init_hz=(70.0,), alpha=0.7, q0_alpha=0.985,
+                          alpha_min=0.0)
+    algo.reset(synthetic_plant().loop_context(400))
+    algo.kernel()
+    st = algo._state
+    K.update_q(st, 0)
+    m = int(algo.params["m"])
+    np.testing.assert_allclose(np.abs(np.roots([1.0, *st.qden[0, 0]])), 0.7, rtol=1e-12)
+    np.testing.assert_allclose(np.abs(np.roots([1.0, *st.qden[m, 0]])), 0.985, rtol=1e-12)
+    w = np.linspace(0.05, 3.1, 64)
+    tone = np.arccos(-st.qden[0, 0, 0] / (2 * 0.7))      # the tone this Q update was built at
+    blocks = qfilter.multi_q_blocks([tone], 0.7, m, 1, q0_alpha=0.985)
+    np.testing.assert_allclose(qfilter.q_cascade_response(st.qnum, st.qden, w),
+                               qfilter.freq_response_blocks(blocks, w), rtol=1e-10, atol=1e-12)
+    for name, kw in (("anbdo-directq", {}), ("anbdo-multiq", {"q0_blocks": 0}),
+                     ("anbdo-multiq", {"alpha_scale": 1.02})):
+        with pytest.raises(ConfigError, match="q0_alpha"):
+            make_algorithm(name, q0_alpha=0.99, **kw)
 
 
 @pytest.mark.official

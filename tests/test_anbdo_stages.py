@@ -299,7 +299,7 @@ def test_running_q_equals_the_design_functions(case):
     if name == "anbdo-multiq":
         design = qf.freq_response_blocks(qf.multi_q_blocks(w, alpha, m, q0), GRID)
         if q0:   # the Q0 block alone, against q0_blocks
-            q0_only = qf.q_cascade_response(st.qnum[m:m + 1], st.qden, GRID)
+            q0_only = qf.q_cascade_response(st.qnum[m:m + 1], st.qden[m:m + 1], GRID)
             assert _close(q0_only, qf.freq_response_blocks(qf.q0_blocks(w, alpha), GRID)) < 1e-12
     elif name == "anbdo-directq":
         design = qf.freq_response_blocks(qf.direct_q_blocks(w, alpha, m), GRID)

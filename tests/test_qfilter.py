@@ -389,6 +389,51 @@ def test_multi_q_sensitivity_closed_forms(m, q0):
         np.testing.assert_allclose(s, eq22, atol=1e-12)
 
 
+@pytest.mark.parametrize("q0", [1, 2])
+@pytest.mark.parametrize("m", [1, 2])
+def test_multi_q_with_its_own_q0_damping(m, q0):
+    """A narrow Q0 (q0_alpha) behind wide Q1 notches: 1 - z^-m Q = 1 - (1 - N)^m (1 - a0^n N0)^q
+    with N = A/A(alpha z^-1), N0 = A/A(a0 z^-1); it still vanishes at every tone, the Q0 poles sit
+    at radius a0, |Q| away from the tones is the Q1 part times about 1 - a0^n, and the observer's
+    cascade (q_cascade, the kernel's coefficients) is this design."""
+    w, alpha, a0 = np.array([0.5, 1.4]), 0.7, 0.985
+    n = w.size
+    grid = np.linspace(0.02, 3.12, 157)
+    a = qf.disturbance_polynomial(w)
+    notch = qf.freq_response(a, qf.damped(a, alpha), grid)
+    notch0 = qf.freq_response(a, qf.damped(a, a0), grid)
+    blocks = qf.multi_q_blocks(w, alpha, m, q0, q0_alpha=a0)
+    s = qf.sensitivity_response(blocks, m, grid)
+    np.testing.assert_allclose(s, 1 - (1 - notch) ** m * (1 - a0**n * notch0) ** q0, atol=1e-12)
+    assert notch_error(blocks, m, w) < NOTCH_TOL
+    radii = np.sort(np.abs(qf.blocks_poles(blocks)))
+    np.testing.assert_allclose(radii[-2 * n * q0:], a0, rtol=1e-12)
+    np.testing.assert_allclose(radii[:2 * n * m], alpha, rtol=1e-12)
+    qnum, qden, _ = qf.q_cascade(w, alpha, m, "multi", q0_blocks=q0, q0_alpha=a0)
+    np.testing.assert_allclose(qden[m:], [[[-2 * a0 * np.cos(wi), a0 ** 2] for wi in w]] * q0, rtol=1e-15)
+    np.testing.assert_allclose(qf.q_cascade_response(qnum, qden, grid), qf.freq_response_blocks(blocks, grid),
+                               rtol=1e-11, atol=1e-13)
+    # per-tone Q1 dampings with the shared Q0 damping: the same, tone by tone
+    aq = np.array([0.7, 0.8])
+    qnum, qden, _ = qf.q_cascade(w, aq, m, "multi", q0_blocks=q0, q0_alpha=a0)
+    np.testing.assert_allclose(qf.q_cascade_response(qnum, qden, grid),
+                               qf.freq_response_blocks(qf.multi_q_blocks(w, aq, m, q0, q0_alpha=a0), grid),
+                               rtol=1e-11, atol=1e-13)
+    # the expanded form is the same filter; q0_alpha = 0 is the tones' damping
+    b, aa = qf.multi_q(w, alpha, m, q0, q0_alpha=a0)
+    np.testing.assert_allclose(qf.freq_response(b, aa, grid), qf.freq_response_blocks(blocks, grid), rtol=1e-8)
+    for x, y in zip(qf.multi_q_blocks(w, alpha, m, q0, q0_alpha=0.0), qf.multi_q_blocks(w, alpha, m, q0)):
+        np.testing.assert_array_equal(x[0], y[0])
+        np.testing.assert_array_equal(x[1], y[1])
+    # between the tones, outside both notches: each Q0 block scales the Q1 part by less than 1 - a0^n
+    far = np.abs(grid - 0.95) < 0.05
+    q1_only = qf.freq_response_blocks(qf.multi_q_blocks(w, alpha, m, 0), grid)
+    ratio = np.abs(qf.freq_response_blocks(blocks, grid)[far] / q1_only[far]) ** (1.0 / q0)
+    assert np.all(ratio < 1 - a0 ** n), ratio
+    with pytest.raises(ValueError, match="q0_alpha"):
+        qf.q_cascade(w, alpha, m, "multi", q0_blocks=q0, q0_alpha=1.0)
+
+
 @pytest.mark.parametrize("w, alpha, m", CASES[:12], ids=CASES_ID[:12])
 def test_multi_q_blocks_product_equals_expanded(w, alpha, m):
     for q0 in (0, 1, 2):
@@ -716,7 +761,8 @@ def test_q_cascade_is_the_design(design):
               "fir": lambda: qf.fir_q_blocks(w, m, nyquist_zeros=2)}[design]()
     np.testing.assert_allclose(qf.q_cascade_response(qnum, qden, grid, iir=design != "fir"),
                                qf.freq_response_blocks(blocks, grid), rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(qden, [[-2 * alpha * np.cos(wi), alpha ** 2] for wi in w], rtol=1e-15)
+    np.testing.assert_allclose(qden, [[[-2 * alpha * np.cos(wi), alpha ** 2] for wi in w]] * qnum.shape[0],
+                               rtol=1e-15)
     if design == "multi":
         assert qnum.shape == (m + 1, 2 * w.size + 1) and k.size == 0
         np.testing.assert_array_equal(qnum[0, : 2 * w.size], qf.q1_filter(w, alpha)[0])

@@ -53,7 +53,7 @@ from ._anbdo_state import (  # noqa: F401  (re-exported: the kernel's state and 
     P_ALPHA_Q, P_ALPHA_RATE, P_ATAB_DF, P_ATAB_F0, P_C_COMP, P_C_ERR, P_C_FAST, P_C_FLOOR, P_C_JREF,
     P_C_SLOW, P_C_VEL, P_C_VEL_OFF, P_F0_OE, P_F0_RLS, P_F_MAX, P_FS, P_GATE_STEP, P_JUMP, P_LAMBDA0,
     P_LAMBDA_BAR, P_LAMBDA_LOW, P_LAMBDA_OE, P_LAMBDA_RATE, P_LAMBDA_TRACK, P_LEAD, P_QGAIN,
-    P_RESTART_THR, P_SET_AMAX, P_SET_AMIN, P_SET_DA, P_SET_RS, P_SET_SLACK, P_SET_SMAX, P_SET_TOL, P_PSD_SMAX, P_PSD_MARGIN, P_PSD_UNC, P_ALPHA_SCALE, P_SWITCH_THR, P_THR_OFF, P_THR_ON, P_VEL_OFF, P_VEL_ON, P_X_HI, P_X_LO, P_X_TOL,
+    P_RESTART_THR, P_SET_AMAX, P_SET_AMIN, P_SET_DA, P_SET_RS, P_SET_SLACK, P_SET_SMAX, P_SET_TOL, P_PSD_SMAX, P_PSD_MARGIN, P_PSD_UNC, P_ALPHA_SCALE, P_Q0_ALPHA, P_SWITCH_THR, P_THR_OFF, P_THR_ON, P_VEL_OFF, P_VEL_ON, P_X_HI, P_X_LO, P_X_TOL,
     PAAS, PI_ADAPT, PI_ATAB, PI_DESIGN, PI_DETECT, PI_GATE_DELAY, PI_HOLDOFF, PI_LOG_INTERVAL, PI_M,
     PI_N, PI_NBLK, PI_NLOG, PI_OFF_HOLD, PI_PAA, PI_PERSIST, PI_Q0, PI_Q_UPDATE, PI_RLS_MAX,
     PI_RLS_MIN, PI_SET, PI_PSD, PI_TRACK_OFF, PI_TRACK_ON, PI_WARM, S_A_PREV, S_ALPHA_PAA, S_EE, S_EE_SLOW, S_EW,
@@ -468,7 +468,7 @@ def update_q(st, k):
             else:
                 st.alpha_q[i] = max(st.set_target[i], st.alpha_q[i] - P[P_SET_DA])
     q_coefficients(xq, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], st.apoly,
-                   st.qnum, st.qden, st.q_work, per_tone, st.alpha_q, st.aq_poly)
+                   st.qnum, st.qden, st.q_work, per_tone, st.alpha_q, st.aq_poly, P[P_Q0_ALPHA])
 
 
 @numba.njit(cache=True, _nrt=False)
@@ -481,10 +481,10 @@ def q_response(st, n, zi, iir, nblk, width):
             acc = acc * zi + st.qnum[b, j]
         h *= acc
     if iir:
-        den = 1.0 + 0.0j
-        for i in range(n):
-            den *= 1.0 + st.qden[i, 0] * zi + st.qden[i, 1] * zi * zi
         for b in range(nblk):
+            den = 1.0 + 0.0j
+            for i in range(n):
+                den *= 1.0 + st.qden[b, i, 0] * zi + st.qden[b, i, 1] * zi * zi
             h /= den
     return h
 
@@ -516,7 +516,7 @@ def _set_q(st, xq, n, aq):
     """Q of the tones ``xq`` with the per-tone dampings ``aq`` into ``qnum``/``qden``."""
     PI, P = st.PI, st.P
     q_coefficients(xq, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], st.apoly,
-                   st.qnum, st.qden, st.q_work, 1, aq, st.aq_poly)
+                   st.qnum, st.qden, st.q_work, 1, aq, st.aq_poly, P[P_Q0_ALPHA])
 
 
 @numba.njit(cache=True, _nrt=False)
@@ -683,7 +683,7 @@ def psd_alphas(st, xq, n, aq):
 @numba.njit(cache=True, _nrt=False)
 def q_cascade_step(v, n, iir, qnum, qden, qx, qy):
     """Run the Q cascade one sample: per block its FIR numerator on its input history,
-    then (IIR designs) the per-tone all-pole sections (direct form, states kept across updates)."""
+    then (IIR designs) its per-tone all-pole sections (direct form, states kept across updates)."""
     width = qx.shape[1]
     for b in range(qx.shape[0]):
         for j in range(width - 1, 0, -1):
@@ -694,7 +694,7 @@ def q_cascade_step(v, n, iir, qnum, qden, qx, qy):
             acc += qnum[b, j] * qx[b, j]
         if iir:
             for i in range(n):
-                out = acc - qden[i, 0] * qy[b, i, 0] - qden[i, 1] * qy[b, i, 1]
+                out = acc - qden[b, i, 0] * qy[b, i, 0] - qden[b, i, 1] * qy[b, i, 1]
                 qy[b, i, 1] = qy[b, i, 0]
                 qy[b, i, 0] = out
                 acc = out

@@ -68,7 +68,8 @@ P_PSD_SMAX = 44        # alpha rule "psd": bound on the window-averaged |S|^2 (l
 P_PSD_MARGIN = 45      # ... and on min |1 + Q Delta / (1 + G C)| (distance to instability)
 P_ALPHA_SCALE = 46     # every damping Q is built with is this times the one chosen (margin runs; 1: off)
 P_PSD_UNC = 47         # alpha rule "psd": relative uncertainty of G the margin must cover (|dG/G| <= this)
-NP_FLOAT = 48
+P_Q0_ALPHA = 48        # multi-Q: damping of the Q0 blocks (0: each tone's own)
+NP_FLOAT = 49
 
 # indices of the int parameter array PI
 PI_N = 0               # number of tones
@@ -163,7 +164,7 @@ STATE_FIELDS = (
     "drift_slow_hz_s",    # ... slow EMA (tracking-off test)
     "x_q",                # tones Q is built for while tracking (with lead)
     # Q filter
-    "qnum", "qden",       # block numerators (nblk, L), per-tone denominators (n, 2)
+    "qnum", "qden",       # block numerators (nblk, L), per-block per-tone denominators (nblk, n, 2)
     "q_in", "q_out",      # block input histories (nblk, L), section states (nblk, n, 2)
     "q_work",             # scratch of benchmark.qfilter.q_coefficients
     "alpha_q",            # per-tone alphas of Q
@@ -262,7 +263,7 @@ def make_state(*, P, PI, g_sos, m_sos, dm_sos, bp_sos, theta0, ta_sos=None, atab
         alpha_pow=np.zeros(nn + 1), x=np.zeros(n), x_ref=np.zeros(n), apoly=np.zeros(2 * (nn + 1)),
         roots_work=np.zeros((n + 4, n + 1)),
         f_hz=np.zeros(n), drift_hz_s=np.zeros(n), drift_slow_hz_s=np.zeros(n), x_q=np.zeros(n),
-        qnum=np.zeros((nblk, width)), qden=np.zeros((n, 2)), q_in=np.zeros((nblk, width)),
+        qnum=np.zeros((nblk, width)), qden=np.zeros((nblk, n, 2)), q_in=np.zeros((nblk, width)),
         q_out=np.zeros((nblk, n, 2)), q_work=np.zeros(q_work_size(n, m, nz)),
         alpha_q=np.zeros(n), aq_poly=np.zeros(nn + 1), alpha_tab=alpha_tab,
         set_resp=(np.zeros((5, 1), complex) if set_resp is None else

@@ -16,7 +16,9 @@ switching, automatic restart on a jump of the prediction error). Three Q designs
 registered:
 
 * ``anbdo-multiq``: ``Q = Q1^m Q0^q0_blocks``, the benchmark entry with one Q0 block as in the
-  paper (``q0_blocks=0`` selects its own narrower alphas, see ``ANBDOMultiQ``);
+  paper (``q0_blocks=0`` selects its own narrower alphas, see ``ANBDOMultiQ``); ``q0_alpha``
+  gives the Q0 blocks a damping of their own (a narrow Q0 behind wide Q1 notches, the
+  setting of the level-2 and level-3 suites);
 * ``anbdo-directq``: ``Q = B_Q / A(alpha z^-1)`` from the Diophantine equation;
 * ``anbdo-fir``: the FIR internal-model Q (no damping, amplifies noise: waterbed).
 
@@ -131,11 +133,12 @@ def _prefilter_sos(lo: float, hi: float, order: int, fs: float) -> np.ndarray:
 
 
 def _single_tone_q(f_hz: float, alphas: np.ndarray, fs: float, m: int, nq0: int, design: str,
-                   w: np.ndarray) -> np.ndarray:
+                   w: np.ndarray, q0_alpha: float = 0.0) -> np.ndarray:
     """Frequency responses (rows: ``alphas``) on ``w`` (rad/sample) of the observer's one-tone Q
     at ``f_hz`` (its per-tone coefficients, :func:`benchmark.qfilter.q_cascade`)."""
     tone = [2.0 * math.pi * f_hz / fs]
-    cascades = [qfilter.q_cascade(tone, [float(a)], m, design, q0_blocks=nq0)[:2] for a in alphas]
+    cascades = [qfilter.q_cascade(tone, [float(a)], m, design, q0_blocks=nq0, q0_alpha=q0_alpha)[:2]
+                for a in alphas]
     qnum = np.stack([c[0] for c in cascades])
     qden = np.stack([c[1] for c in cascades])
     return qfilter.q_cascade_response(qnum, qden, w, iir=design != "fir")
@@ -189,7 +192,7 @@ def psd_rule_grid(nominal: DiscreteTF, controller: DiscreteTF, m_sos: np.ndarray
 
 @functools.lru_cache(maxsize=64)
 def _alpha_table_cached(gb, ga, fs, msos, m_delay, cb, ca, m, nq0, design, alpha_min, alpha_max,
-                        s_max_db, f_lo, f_hi, df, n_w):
+                        s_max_db, f_lo, f_hi, df, n_w, q0_alpha=0.0):
     w = np.linspace(1e-4, np.pi, int(n_w))
     zi, delta, base = _loop_responses(gb, ga, msos, m_delay, cb, ca, m, w)
     n_a = max(2, int(round((alpha_max - alpha_min) / 0.0025)) + 1)
@@ -197,7 +200,7 @@ def _alpha_table_cached(gb, ga, fs, msos, m_delay, cb, ca, m, nq0, design, alpha
     freqs = np.arange(f_lo, f_hi + 0.5 * df, df)
     peak_db = np.empty((freqs.size, n_a))
     for j, f in enumerate(freqs):
-        q = _single_tone_q(float(f), alphas, fs, m, nq0, design, w)
+        q = _single_tone_q(float(f), alphas, fs, m, nq0, design, w, q0_alpha)
         s = (1.0 - zi ** m * q) / (base + q * delta)
         peak_db[j] = 20.0 * np.log10(np.max(np.abs(s), axis=1))
     tab = np.empty(freqs.size)
@@ -219,7 +222,7 @@ def _alpha_table_cached(gb, ga, fs, msos, m_delay, cb, ca, m, nq0, design, alpha
 def alpha_table(nominal: DiscreteTF, controller: DiscreteTF, m_sos: np.ndarray, m_delay: int, *, m: int = 2,
                 q0_blocks: int = 1, design: str = "multi", alpha_min: float = 0.88, alpha_max: float = 0.93,
                 s_max_db: float = 4.0, f_lo: float, f_hi: float, df: float = 0.5,
-                n_w: int = 4000) -> tuple[float, float, np.ndarray]:
+                n_w: int = 4000, q0_alpha: float = 0.0) -> tuple[float, float, np.ndarray]:
     """Per-tone damping ``alpha(f)`` of the Q filter from the nominal model (build time).
 
     For each tone frequency ``f`` of the grid ``f_lo .. f_hi`` (the observer passes its
@@ -234,12 +237,12 @@ def alpha_table(nominal: DiscreteTF, controller: DiscreteTF, m_sos: np.ndarray, 
     the bound is the waterbed of ``1 - z^-m Q`` alone and a wide notch is allowed; near
     the anti-resonances of the plant (45.6 Hz and 98.5 Hz on the GIPSA benchmark)
     ``|Q Delta|`` grows with the notch width and ``alpha`` goes to ``alpha_max``.
-    Returns ``(f0, df, table)``.
+    ``q0_alpha``: damping of the Q0 blocks (0: the tone's own). Returns ``(f0, df, table)``.
     """
     f0, step, tab, _, _ = _alpha_table_cached(
         _key(nominal.b), _key(nominal.a), float(nominal.fs), _key(m_sos), int(m_delay),
         _key(controller.b), _key(controller.a), int(m), int(q0_blocks), str(design), float(alpha_min),
-        float(alpha_max), float(s_max_db), float(f_lo), float(f_hi), float(df), int(n_w))
+        float(alpha_max), float(s_max_db), float(f_lo), float(f_hi), float(df), int(n_w), float(q0_alpha))
     return f0, step, tab.copy()
 
 
@@ -313,6 +316,7 @@ class ANBDOBase(KernelAlgorithm):
         "alpha_psd_unc": 0.0,      # relative uncertainty of G the margin must hold for
         "alpha_scale": 1.0,        # every damping Q is built with times this (margin runs)
         "q0_blocks": 1,            # Q0 blocks (multi-Q)
+        "q0_alpha": 0.0,           # damping of the Q0 blocks (multi-Q; 0: the tones' own)
         "q_gain": 1.0,             # static gain ahead of Q
         "q_update": 1,             # recompute Q every q_update samples
         "paa": "two-stage",        # 'rls', 'oe', 'two-stage'
@@ -414,6 +418,8 @@ class ANBDOBase(KernelAlgorithm):
         "alpha_scale": Param("every damping Q is built with is this times the one chosen (robustness "
                              "of a choice; 1: as chosen)", "", 0.9, 1.1),
         "q0_blocks": Param("Q0 blocks cascaded after Q1^m (multi-Q only)", "", 0, 4),
+        "q0_alpha": Param("damping of the Q0 blocks, shared by the tones (0: each tone's own; near 1: a "
+                          "narrow Q0 behind wide Q1 notches)", "", 0.0, 1.0, open_high=True),
         "q_gain": Param("static gain ahead of Q", "", 0.0, 1e9, open_low=True),
         "q_update": Param("recompute Q every q_update samples", "samples", 1, 1000),
         "paa": Param("adaptation: RLS, output-error, or RLS then OE", choices=("rls", "oe", "two-stage")),
@@ -532,6 +538,12 @@ class ANBDOBase(KernelAlgorithm):
             raise ConfigError(where, "alpha_min", f"alpha_min <= alpha_max, got {lo} > {hi}")
         if self.design != "multi" and p["q0_blocks"] != 0:
             raise ConfigError(where, "q0_blocks", f"0 (only the multi-Q design has Q0 blocks), got {p['q0_blocks']}")
+        if p["q0_alpha"] and (self.design != "multi" or p["q0_blocks"] == 0):
+            raise ConfigError(where, "q0_alpha", f"0 without Q0 blocks (multi-Q with q0_blocks >= 1), got "
+                              f"{p['q0_alpha']}")
+        if not p["q0_alpha"] * p["alpha_scale"] < 1.0:
+            raise ConfigError(where, "q0_alpha", f"q0_alpha * alpha_scale < 1 (a stable Q0), got "
+                              f"{p['q0_alpha']} * {p['alpha_scale']}")
         if p["init_hz"] and len(p["init_hz"]) != p["n"]:
             raise ConfigError(where, "init_hz", f"{p['n']} frequencies, got {len(p['init_hz'])}")
         for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz"),
@@ -636,7 +648,8 @@ class ANBDOBase(KernelAlgorithm):
         nq0 = (int(p["q0_blocks"]) if self.design == "multi" else
                int(p.get("fir_nyquist_zeros", 0)) if self.design == "fir" else 0)
         nblk = m + nq0 if self.design == "multi" else 1
-        self._frozen_loop = (nom, ctrl, m_sos_raw, int(m_delay), m, nq0, float(p["q_gain"]), fs)
+        q0_alpha = float(p["q0_alpha"]) * float(p["alpha_scale"]) if self.design == "multi" else 0.0
+        self._frozen_loop = (nom, ctrl, m_sos_raw, int(m_delay), m, nq0, float(p["q_gain"]), fs, q0_alpha)
 
         def samples(key):
             return max(1, int(round(p[key] * fs)))
@@ -709,7 +722,7 @@ class ANBDOBase(KernelAlgorithm):
             f0, df, atab = alpha_table(nom, ctrl, m_sos_raw, m_delay, m=m, q0_blocks=nq0, design=self.design,
                                        alpha_min=a_lo, alpha_max=a_hi, s_max_db=float(p["alpha_s_max_db"]),
                                        f_lo=float(p["band_lo_hz"]), f_hi=float(p["band_hi_hz"]),
-                                       df=float(p["alpha_table_df_hz"]))
+                                       df=float(p["alpha_table_df_hz"]), q0_alpha=q0_alpha)
             P[K.P_ATAB_F0] = f0
             P[K.P_ATAB_DF] = df
             PI[K.PI_ATAB] = atab.size
@@ -717,6 +730,7 @@ class ANBDOBase(KernelAlgorithm):
         set_resp = None
         P[K.P_ALPHA_SCALE] = p["alpha_scale"]
         P[K.P_ALPHA_Q] = p["alpha"] * p["alpha_scale"]
+        P[K.P_Q0_ALPHA] = q0_alpha
         if p["alpha_rule"] in ("set", "psd"):
             if self.design == "fir":
                 raise ConfigError(f"algorithm {self.name}", "alpha_rule", "'table' (the FIR Q has no damping)")
@@ -769,13 +783,13 @@ class ANBDOBase(KernelAlgorithm):
         ``responses``: :meth:`frozen_loop_responses` on ``w``, when the caller keeps them.
         """
         zi, delta, base = self.frozen_loop_responses(w) if responses is None else responses
-        m, nq0, q_gain, fs = self._frozen_loop[4:]
+        m, nq0, q_gain, fs, q0_alpha = self._frozen_loop[4:]
         tones = np.atleast_1d(np.asarray(tones_hz, dtype=float))
         al = np.broadcast_to(np.asarray(alphas, dtype=float), tones.shape).copy()
         w = np.asarray(w, dtype=float)
         qnum, qden, _ = qfilter.q_cascade(2.0 * np.pi * tones / fs, al, m, self.design,
                                           q0_blocks=nq0 if self.design == "multi" else 0,
-                                          nyquist_zeros=nq0 if self.design == "fir" else 0)
+                                          nyquist_zeros=nq0 if self.design == "fir" else 0, q0_alpha=q0_alpha)
         q = q_gain * qfilter.q_cascade_response(qnum, qden, w, iir=self.design != "fir")
         return (1.0 - zi ** m * q) / (base + q * delta), 1.0 + q * delta / base
 
