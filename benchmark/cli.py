@@ -471,7 +471,10 @@ def _cmd_limits(args) -> int:
     grid = _grid_values(args.grid)
     rows = reach(suite, simple_step_targets(suite.name), grid, args.algorithm, params, plant_data=args.plant_data)
     extra = f" with {', '.join(f'{k}={v}' for k, v in params.items())}" if params else ""
-    text = (f"# {args.algorithm}{extra} on {suite.name}: the Q frozen at the true tones\n\n"
+    scoped = suite.algorithm_defaults.get(args.algorithm)
+    suite_note = (f" (the suite's setting for it: {', '.join(f'{k}={v}' for k, v in scoped.items())})"
+                  if isinstance(scoped, dict) and scoped else "")
+    text = (f"# {args.algorithm}{extra} on {suite.name}{suite_note}: the Q frozen at the true tones\n\n"
             f"Per-tone dampings {grid[0]:g} to {grid[-1]:g} (step {args.grid.split(':')[2]}), every combination; "
             "a point meets the test when every tone's DA is at least the published one and MA at most it "
             "(the authors' windows); unstable loops (Nyquist) are not scored. Margin: the smallest of "

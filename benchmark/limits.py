@@ -13,8 +13,10 @@ It answers "can any damping of this Q design meet these numbers on this test?": 
 frozen at the true tones, the simulated loop and this evaluation agree to the printed digits on
 the official models (``tests/test_limits.py``), so a grid over the per-tone dampings maps the
 design's reach. A damping whose loop is unstable (the return difference ``L = 1 + Q Delta /
-(1 + G_n C)`` encircles 0; Q, Delta and the baseline loop being stable) is not scored. What this
-cannot show: the transient numbers (T ratio, the 3-s energy), which depend on the adaptation.
+(1 + G_n C)`` encircles 0; Q, Delta and the baseline loop being stable) is not scored. The transient
+numbers (T ratio, the 3-s energy) are scored too, but for a Q active from ``t = 0``: the loop's own
+response to the tone's onset and its noise ratio, without the adaptation's transient (a floor of what
+the observer reaches with that Q).
 
 ``python -m benchmark limits level2`` prints, per simple step of a level, how many dampings of
 the grid meet the published DA of every tone and the published MA, and the best margin.
@@ -141,8 +143,9 @@ def reach(suite: Suite, targets: Mapping[tuple[float, ...], Mapping], grid: Sequ
     (count of stable grid points meeting every target), ``stable`` (count of stable ones),
     ``points``, ``margin_db`` (the best over the stable points of the smallest of
     ``DA_i - target_i`` and ``target MA - MA``; >= 0 means met), ``alphas`` at that point and its
-    ``da_db`` (list) and ``ma_db`` (the columns ``da_<i>_exact_db``, ``ma_exact_db``: the authors'
-    windows), with the targets ``target_da_db``, ``target_ma_db``.
+    ``da_db`` (list), ``ma_db`` (the columns ``da_<i>_exact_db``, ``ma_exact_db``: the authors'
+    windows) and ``t_ratio`` (``t_ratio_exact``, Q active from ``t = 0``), with the targets
+    ``target_da_db``, ``target_ma_db``.
     """
     plant = resolve_plant(suite, plant, plant_data)
     grid = [float(a) for a in grid]
@@ -167,22 +170,28 @@ def reach(suite: Suite, targets: Mapping[tuple[float, ...], Mapping], grid: Sequ
             margin = float(min(np.min(da - da_t), ma_t - ma))
             feasible += margin >= 0.0
             if best is None or margin > best["margin_db"]:
-                best = {"margin_db": margin, "alphas": list(alphas), "da_db": da.tolist(), "ma_db": ma}
+                best = {"margin_db": margin, "alphas": list(alphas), "da_db": da.tolist(), "ma_db": ma,
+                        "t_ratio": _column(row, "t_ratio_exact", "t_ratio")}
         rows.append({"test_id": test.test_id, "tones_hz": list(test.da_tones_hz), "points": points,
                      "stable": stable, "feasible": feasible, "target_da_db": da_t.tolist(),
                      "target_ma_db": ma_t, **(best or {"margin_db": math.nan, "alphas": [], "da_db": [],
-                                                       "ma_db": math.nan})})
+                                                       "ma_db": math.nan, "t_ratio": math.nan})})
     return rows
+
+
+def _fixed(value, decimals: int) -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{value:.{decimals}f}"
 
 
 def format_reach(rows: Sequence[Mapping]) -> str:
     """Markdown table of :func:`reach`'s rows."""
-    lines = ["| test | target DA / MA (dB) | stable / points | meet all | best margin | at alphas | DA / MA there |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| test | target DA / MA (dB) | stable / points | meet all | best margin | at alphas | DA / MA there | "
+             "T there (Q from t = 0) |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         target = " / ".join(f"{v:.2f}" for v in r["target_da_db"]) + f"; {r['target_ma_db']:.2f}"
         there = (" / ".join(f"{v:.2f}" for v in r["da_db"]) + f"; {r['ma_db']:.2f}") if r["da_db"] else "-"
         alphas = ", ".join(f"{a:.4g}" for a in r["alphas"]) or "-"
         lines.append(f"| {r['test_id']} | {target} | {r['stable']} / {r['points']} | {r['feasible']} | "
-                     f"{r['margin_db']:+.2f} | {alphas} | {there} |")
+                     f"{r['margin_db']:+.2f} | {alphas} | {there} | {_fixed(r.get('t_ratio'), 4)} |")
     return "\n".join(lines)

@@ -62,7 +62,7 @@ def test_frozen_evaluation_equals_the_simulated_loop_with_q_frozen(gipsa_dir):
     algo = make_algorithm("anbdo-multiq", n=2, adapt=False, init_hz=(75.0, 95.0))
     sim = score_test(test, plant.fs, records.y_ol, simulate(plant, algo, records.inputs).y, records.y_noise,
                      suite.specification, suite.metrics)
-    frozen = frozen_test(suite, "step-75-95", plant=plant)
+    frozen = frozen_test(suite, "step-75-95", params={"q0_alpha": 0.0}, plant=plant)
     row = frozen.evaluate(0.96)                       # n = 2: the suite's tones and alpha 0.96
     assert row["stable"]
     for col in ("da_1_exact_db", "da_2_exact_db", "ma_exact_db", "ga_db", "da_min_db"):
@@ -72,12 +72,41 @@ def test_frozen_evaluation_equals_the_simulated_loop_with_q_frozen(gipsa_dir):
 
 
 @pytest.mark.official
+def test_frozen_evaluation_of_a_narrow_q0_equals_the_simulated_loop(gipsa_dir):
+    """The level-2 setting of anbdo-multiq (wide Q1 notches at alpha 0.3 behind a Q0 block at
+    q0_alpha 0.983, the suite's defaults): the kernel's cascade with its per-block sections and
+    the frozen-Q evaluation score alike with the Q held at (75, 95) Hz; the wide notches meet
+    Table IV's DA (49.84 / 43.08 dB) and MA (4.87 dB) there, as the shared 0.96 does not."""
+    suite = load_suite("level2")
+    plant = load_plant("gipsa-active-suspension", str(gipsa_dir))
+    test = suite.test("step-75-95")
+    records = open_loop_records(plant, test, 0)
+    algo = make_algorithm("anbdo-multiq", n=2, adapt=False, init_hz=(75.0, 95.0), alpha=0.3, q0_alpha=0.983)
+    sim = score_test(test, plant.fs, records.y_ol, simulate(plant, algo, records.inputs).y, records.y_noise,
+                     suite.specification, suite.metrics)
+    frozen = frozen_test(suite, "step-75-95", plant=plant)
+    assert frozen.algorithm.params["q0_alpha"] == 0.983 and frozen.algorithm.params["alpha"] == 0.3
+    row = frozen.evaluate(0.3)
+    assert row["stable"]
+    for col in ("da_1_exact_db", "da_2_exact_db", "ma_exact_db", "ga_db", "da_min_db"):
+        assert row[col] == pytest.approx(sim[col], abs=1e-3), col
+    assert row["da_1_exact_db"] > 49.84 and row["da_2_exact_db"] > 43.08 and row["ma_exact_db"] < 4.87
+    # the T ratio of a Q active from t = 0 (no gate, no adaptation) is within 1e-3 of the simulated one,
+    # whose Q opens at detection: the loop's own onset response and noise ratio (1.0436 / 1.0426)
+    assert row["t_ratio_exact"] == pytest.approx(sim["t_ratio_exact"], abs=2e-3)
+    shared = frozen_test(suite, "step-75-95", params={"q0_alpha": 0.0}, plant=plant).evaluate(0.96)
+    assert shared["da_2_exact_db"] < 43.08
+
+
+@pytest.mark.official
 def test_limits_cli_prints_the_reach_of_a_grid(gipsa_dir, capsys, tmp_path):
     out = tmp_path / "limits.md"
     assert main(["limits", "level2", "--grid", "0.96:0.96:0.01", "--plant-data", str(gipsa_dir),
                  "--out", str(out)]) == 0
     text = capsys.readouterr().out
+    assert "level2 (the suite's setting for it: alpha=0.3, q0_alpha=0.983)" in text.splitlines()[0]
     line = next(x for x in text.splitlines() if x.startswith("| step-75-95"))
     assert "| 1 / 1 | 0 |" in line and "0.96" in line
+    assert "T there (Q from t = 0)" in text and line.rstrip().endswith("|") and line.count("|") == 9
     assert out.read_text() == text
     assert main(["limits", "level2", "--grid", "0.9:x"]) == 2
