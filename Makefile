@@ -49,20 +49,23 @@ run-wafer: $(STAMP)
 # Issue 14's reach of the observer's Q designs (benchmark.limits): per simple step of levels 2 and 3,
 # the per-tone dampings of a Q frozen at the true tones that meet the published DA and MA, scored on
 # the tests' own open-loop records without a simulation (about 5 min); $(OUT)/limits/<level>-<algorithm>.md.
-LIMIT_RUNS := level2:anbdo-multiq:0.9:0.99:0.005 level2:anbdo-directq:0.9:0.99:0.005 \
-              level3:anbdo-multiq:0.9:0.99:0.01 level3:anbdo-directq:0.9:0.99:0.01
+# The multi-Q grids are of the Q1 notches, behind the suites' narrow Q0 block (q0_alpha).
+LIMIT_RUNS := level2:anbdo-multiq:0.56:0.92:0.02 level2:anbdo-directq:0.9:0.99:0.005 \
+              level3:anbdo-multiq:0.6:0.92:0.04 level3:anbdo-directq:0.9:0.99:0.01
 run-limits: $(STAMP)
 	@set -e; for run in $(LIMIT_RUNS); do \
 	  set -- $$(echo $$run | tr ':' ' '); \
 	  $(PY) -m benchmark limits $$1 --algorithm $$2 --grid $$3:$$4:$$5 --out $(OUT)/limits/$$1-$$2.md $(LIMIT_ARGS); \
 	done
 
-# Robustness studies (scenarios/robustness/): level 1 on the perturbed active suspension (1000 runs)
-# and the HDD loop at room, low and high temperature with random mode shifts; the tables go to
+# Robustness studies (scenarios/robustness/): levels 1, 2 and 3 on the perturbed active suspension
+# (1000, 600 and 400 runs per algorithm) and the HDD loop at room, low and high temperature with random mode shifts; the tables go to
 # $(OUT)/<study>/robustness.md (median, 5th / 95th percentiles, fraction meeting the specification).
 # The runs use every core (--workers N, or --scheduler tcp://HOST:PORT in RUN_ARGS for a Dask cluster).
 run-robustness: $(STAMP)
 	$(PY) -m benchmark robustness robustness_level1 --out $(OUT) $(RUN_ARGS)
+	$(PY) -m benchmark robustness robustness_level2 --out $(OUT) $(RUN_ARGS)
+	$(PY) -m benchmark robustness robustness_level3 --out $(OUT) $(RUN_ARGS)
 	$(PY) -m benchmark robustness robustness_hdd --out $(OUT) $(RUN_ARGS)
 
 # Shahsavari, Pan & Horowitz section V.A on the HDD VCM (scenarios/hdd.toml): afc-unknown-plant with

@@ -13,6 +13,7 @@ from benchmark.plant import Plant, RecordedNoise, WhiteNoise
 from benchmark.robustness import (Perturbation, PlantVariant, draw_variant, load_study, meets_specification,
                                   perturb_plant, run_study, study_names, summarize)
 from benchmark.runner import RunConfig
+from benchmark.scenarios import load_suite
 from benchmark.sweep import grid_choices, parse_grid, run_sweep
 
 from helpers import short_suite
@@ -91,9 +92,12 @@ def test_bad_perturbation_ranges_are_one_line_errors(tmp_path):
     path.write_text('[robustness]\nsuite = "level1"\nsamples = 2\n[perturbation]\nfrequencypct = 5\n')
     with pytest.raises(ConfigError, match="unknown key"):
         load_study(str(path))
-    assert {"robustness_level1", "robustness_hdd"} <= set(study_names())
-    assert load_study("robustness_level1").samples * load_study("robustness_level1").noise_seeds \
-        * len(load_study("robustness_level1").tests) == 1000
+    assert {"robustness_level1", "robustness_level2", "robustness_level3", "robustness_hdd"} <= set(study_names())
+    for name, runs in (("robustness_level1", 1000), ("robustness_level2", 600), ("robustness_level3", 400)):
+        study = load_study(name)
+        assert study.samples * study.noise_seeds * len(study.tests) == runs, name
+        simple_steps = {t.test_id for t in load_suite(study.suite).tests if t.kind == "simple_step"}
+        assert set(study.tests) <= simple_steps, name
 
 
 def test_meets_specification_and_summary_percentiles():
