@@ -93,10 +93,11 @@ class FrozenTest:
         object.__setattr__(self, "_spectrum", np.fft.rfft(self.y_ol, PAD * self.y_ol.size))
         object.__setattr__(self, "_responses", self.algorithm.frozen_loop_responses(w))
 
-    def evaluate(self, alphas) -> dict:
+    def evaluate(self, alphas=None) -> dict:
         """The scored row (``score_test``'s columns) with the Q frozen at the test's tones and
-        dampings ``alphas`` (one per tone or one shared), plus ``encirclements``; an unstable
-        loop gives only ``encirclements`` and ``stable = False``."""
+        dampings ``alphas`` (one per tone or one shared; None: the ones the observer's setting
+        chooses there), plus ``encirclements``; an unstable loop gives only ``encirclements``
+        and ``stable = False``."""
         s, ret = self.algorithm.frozen_loop(self.test.da_tones_hz, alphas, self._w, self._responses)
         turns = encirclements(ret)
         if turns != 0:

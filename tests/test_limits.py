@@ -110,3 +110,70 @@ def test_limits_cli_prints_the_reach_of_a_grid(gipsa_dir, capsys, tmp_path):
     assert "T there (Q from t = 0)" in text and line.rstrip().endswith("|") and line.count("|") == 9
     assert out.read_text() == text
     assert main(["limits", "level2", "--grid", "0.9:x"]) == 2
+
+
+def test_damping_schedule_is_read_as_given_and_refused_when_malformed():
+    """``alpha_breaks_hz`` / ``alpha_breaks``: alpha(f) piecewise linear through the points, flat
+    outside; with the breaks on the table's grid (40 + 0.5 j Hz on the GIPSA suspension) the
+    kernel's lookup returns the schedule itself at every frequency."""
+    suite = load_suite("level3")
+    frozen = frozen_test(suite, "step-60-75-90", params={"alpha": 0.88, "q0_alpha": 0.987,
+                                                         "alpha_breaks_hz": (72.0, 75.0),
+                                                         "alpha_breaks": (0.88, 0.6)},
+                         plant=load_plant(own_model=True))
+    algo = frozen.algorithm
+    np.testing.assert_allclose(algo.chosen_alphas([41.0, 60.0, 72.0, 73.5, 74.7, 75.0, 90.0, 109.0]),
+                               [0.88, 0.88, 0.88, 0.74, 0.6 + 0.28 * 0.1, 0.6, 0.6, 0.6], atol=1e-12)
+    grid, tab = algo.alpha_table
+    assert grid[0] == 40.0 and grid[-1] == 110.0 and tab.size == 141
+    # the frozen evaluation of the setting's own choice is the one of those dampings given
+    assert frozen.evaluate() == frozen.evaluate([0.88, 0.6, 0.6])
+    for bad, match in (({"alpha_breaks_hz": (70.0, 75.0), "alpha_breaks": (0.9,)}, "one damping per frequency"),
+                       ({"alpha_breaks_hz": (75.0, 70.0), "alpha_breaks": (0.9, 0.6)}, "ascending"),
+                       ({"alpha_breaks_hz": (70.0,), "alpha_breaks": (1.2,)}, "alpha_breaks"),
+                       ({"alpha_breaks_hz": (70.0,), "alpha_breaks": (0.9,), "alpha_rule": "set"}, "in place of"),
+                       ({"alpha_breaks_hz": (70.0,), "alpha_breaks": (0.9,), "alpha_min": 0.8,
+                         "alpha_max": 0.95}, "in place of")):
+        with pytest.raises(ConfigError, match=match):
+            make_algorithm("anbdo-multiq", **bad)
+    with pytest.raises(ConfigError, match="in place of"):
+        make_algorithm("anbdo-fir", alpha_breaks_hz=(70.0,), alpha_breaks=(0.9,))
+    with pytest.raises(ConfigError, match="'table' for dampings chosen outside"):
+        make_algorithm("anbdo-multiq", alpha_rule="set").chosen_alphas([70.0])
+
+
+def test_frozen_loop_builds_the_dampings_times_alpha_scale():
+    """As the kernel does: every damping Q is built with is ``alpha_scale`` times the chosen one
+    (here the Q0 blocks at each tone's own damping, q0_alpha 0), so a scaled instance at alpha
+    equals an unscaled one at alpha times the scale."""
+    suite = load_suite("level2")
+    plant = load_plant(own_model=True)
+    scaled = frozen_test(suite, "step-60-80", params={"q0_alpha": 0.0, "alpha_scale": 1.002}, plant=plant)
+    plain = frozen_test(suite, "step-60-80", params={"q0_alpha": 0.0}, plant=plant)
+    w = np.linspace(0.01, 3.1, 400)
+    s1, l1 = scaled.algorithm.frozen_loop([60.0, 80.0], [0.95, 0.96], w)
+    s2, l2 = plain.algorithm.frozen_loop([60.0, 80.0], [0.95 * 1.002, 0.96 * 1.002], w)
+    np.testing.assert_allclose(s1, s2, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(l1, l2, rtol=1e-12, atol=1e-14)
+    s3, _ = plain.algorithm.frozen_loop([60.0, 80.0], [0.95, 0.96], w)
+    assert np.max(np.abs(s3 - s2)) > 1e-4
+
+
+def test_frozen_evaluation_of_a_schedule_equals_the_simulated_loop():
+    """The kernel reads the schedule where the frozen evaluation does: with adaptation off at
+    (60, 75, 90) Hz (own model, level 3) the simulated and the frozen loop score alike."""
+    suite = load_suite("level3")
+    plant = load_plant(own_model=True)
+    test = suite.test("step-60-75-90")
+    setting = {"alpha": 0.88, "q0_alpha": 0.987, "alpha_breaks_hz": (72.0, 75.0), "alpha_breaks": (0.88, 0.6)}
+    records = open_loop_records(plant, test, 0)
+    algo = make_algorithm("anbdo-multiq", n=3, adapt=False, init_hz=(60.0, 75.0, 90.0), **setting)
+    sim = score_test(test, plant.fs, records.y_ol, simulate(plant, algo, records.inputs).y, records.y_noise,
+                     suite.specification, suite.metrics)
+    row = frozen_test(suite, "step-60-75-90", params=setting, plant=plant).evaluate()
+    assert row["stable"]
+    for col in ("da_1_exact_db", "da_2_exact_db", "da_3_exact_db", "ma_exact_db", "ga_db"):
+        assert row[col] == pytest.approx(sim[col], abs=1e-3), col
+    # the narrow notch of the shared 0.88 at 75 and 90 Hz gives less DA there
+    narrow = frozen_test(suite, "step-60-75-90", params={"alpha": 0.88, "q0_alpha": 0.987}, plant=plant).evaluate()
+    assert narrow["da_3_exact_db"] < row["da_3_exact_db"] - 0.1

@@ -246,6 +246,16 @@ def alpha_table(nominal: DiscreteTF, controller: DiscreteTF, m_sos: np.ndarray, 
     return f0, step, tab.copy()
 
 
+def alpha_schedule_table(breaks_hz, breaks, f_lo: float, f_hi: float, df: float) -> tuple[float, float, np.ndarray]:
+    """The per-tone damping table of a given schedule: ``alpha(f)`` piecewise linear through the
+    points ``(breaks_hz[i], breaks[i])`` (Hz, ascending), flat outside, sampled at
+    ``f_lo, f_lo + df, ... <= f_hi`` (the grid of :func:`alpha_table`, which the kernel
+    interpolates linearly: exact where every break lies on the grid). Returns ``(f0, df, table)``."""
+    freqs = np.arange(f_lo, f_hi + 0.5 * df, df)
+    return float(freqs[0]), float(df), np.ascontiguousarray(np.interp(freqs, np.asarray(breaks_hz, float),
+                                                                      np.asarray(breaks, float)))
+
+
 def regressor_conditioning(tones_hz, fs: float) -> float:
     """Smallest eigenvalue of the RLS regressor's covariance, normalised by ``E[w^2]``.
 
@@ -294,6 +304,10 @@ class ANBDOBase(KernelAlgorithm):
         "alpha_max": 0.0,
         "alpha_s_max_db": 4.0,
         "alpha_table_df_hz": 0.0,  # table step (0: the projection band's width / 140, 0.5 Hz on GIPSA)
+        # a damping schedule alpha(f) given instead of the table built from the model: piecewise
+        # linear through (alpha_breaks_hz[i], alpha_breaks[i]), flat outside (empty: none)
+        "alpha_breaks_hz": (),
+        "alpha_breaks": (),
         # alpha rule: "table" (the above: one shared alpha, or the one-tone table) or "set":
         # alpha_i for the whole tone set, recomputed when a tone moves more than
         # alpha_set_tol_hz: widest notches (from alpha_set_min, steps of alpha_set_step, at most
@@ -392,8 +406,13 @@ class ANBDOBase(KernelAlgorithm):
         "alpha_table_df_hz": Param("per-tone table: frequency step (a table of about 140 rows over the "
                                    "projection band by default)", "Hz", 0.05, None,
                                    zero_means="the projection band's width / 140"),
-        "alpha_rule": Param("per-tone damping: 'table' (shared alpha or the one-tone table), 'set' "
-                            "(chosen for the whole tone set against Theorem 1) or 'psd' (for the whole "
+        "alpha_breaks_hz": Param("per-tone damping schedule alpha(f) given point by point: its frequencies, "
+                                 "ascending (empty: none; sampled on the table's grid)", "Hz", 0.0, None,
+                                 open_low=True),
+        "alpha_breaks": Param("per-tone damping schedule: alpha at each of alpha_breaks_hz (linear between, "
+                              "flat outside)", "", 0.0, 1.0, open_low=True, open_high=True),
+        "alpha_rule": Param("per-tone damping: 'table' (shared alpha, the one-tone table or the schedule "
+                            "alpha_breaks), 'set' (chosen for the whole tone set against Theorem 1) or 'psd' (for the whole "
                             "set, against the window-averaged |S| and the Nyquist margin)",
                             choices=("table", "set", "psd")),
         "alpha_set_min": Param("alpha rule 'set': widest notch tried", "", 0.0, 1.0, open_low=True,
@@ -544,6 +563,16 @@ class ANBDOBase(KernelAlgorithm):
         if not p["q0_alpha"] * p["alpha_scale"] < 1.0:
             raise ConfigError(where, "q0_alpha", f"q0_alpha * alpha_scale < 1 (a stable Q0), got "
                               f"{p['q0_alpha']} * {p['alpha_scale']}")
+        if p["alpha_breaks_hz"] or p["alpha_breaks"]:
+            fb, ab = p["alpha_breaks_hz"], p["alpha_breaks"]
+            if len(fb) != len(ab):
+                raise ConfigError(where, "alpha_breaks", f"one damping per frequency of alpha_breaks_hz "
+                                  f"({len(fb)}), got {len(ab)}")
+            if any(b <= a for a, b in zip(fb, fb[1:])):
+                raise ConfigError(where, "alpha_breaks_hz", f"ascending frequencies, got {fb}")
+            if lo < hi or p["alpha_rule"] != "table" or self.design == "fir":
+                raise ConfigError(where, "alpha_breaks", "a schedule only in place of the one-tone table "
+                                  "(alpha_rule 'table', alpha_min = alpha_max, a Q with damping)")
         if p["init_hz"] and len(p["init_hz"]) != p["n"]:
             raise ConfigError(where, "init_hz", f"{p['n']} frequencies, got {len(p['init_hz'])}")
         for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz"),
@@ -718,15 +747,20 @@ class ANBDOBase(KernelAlgorithm):
         a_lo, a_hi = self.alpha_range()
         atab = None
         self.alpha_table = None
-        if a_lo < a_hi and self.design != "fir":
+        if p["alpha_breaks_hz"]:
+            f0, df, atab = alpha_schedule_table(p["alpha_breaks_hz"], p["alpha_breaks"], float(p["band_lo_hz"]),
+                                                float(p["band_hi_hz"]), float(p["alpha_table_df_hz"]))
+        elif a_lo < a_hi and self.design != "fir":
             f0, df, atab = alpha_table(nom, ctrl, m_sos_raw, m_delay, m=m, q0_blocks=nq0, design=self.design,
                                        alpha_min=a_lo, alpha_max=a_hi, s_max_db=float(p["alpha_s_max_db"]),
                                        f_lo=float(p["band_lo_hz"]), f_hi=float(p["band_hi_hz"]),
                                        df=float(p["alpha_table_df_hz"]), q0_alpha=q0_alpha)
+        if atab is not None:
             P[K.P_ATAB_F0] = f0
             P[K.P_ATAB_DF] = df
             PI[K.PI_ATAB] = atab.size
             self.alpha_table = (f0 + df * np.arange(atab.size), atab.copy())
+            self._alpha_lookup = (float(f0), float(df), atab.copy())
         set_resp = None
         P[K.P_ALPHA_SCALE] = p["alpha_scale"]
         P[K.P_ALPHA_Q] = p["alpha"] * p["alpha_scale"]
@@ -778,20 +812,38 @@ class ANBDOBase(KernelAlgorithm):
         instance designed) and the return difference ``L = 1 + Q Delta / (1 + G_n C)``, whose
         encirclements of 0 count the unstable closed-loop poles (Q, Delta and the baseline loop
         are stable). The Q is the one the kernel runs (:func:`benchmark.qfilter.q_cascade`,
-        this design, ``m``, the Q0 blocks, ``q_gain``); ``alphas``: one per tone or one shared.
+        this design, ``m``, the Q0 blocks, ``q_gain``); ``alphas``: one per tone or one shared
+        (None: the ones this instance chooses there, :meth:`chosen_alphas`), built times
+        ``alpha_scale`` as the kernel builds them (the Q0 blocks' damping is scaled too).
         Exact while the estimates hold still: :mod:`benchmark.limits` scores it on a test.
         ``responses``: :meth:`frozen_loop_responses` on ``w``, when the caller keeps them.
         """
         zi, delta, base = self.frozen_loop_responses(w) if responses is None else responses
         m, nq0, q_gain, fs, q0_alpha = self._frozen_loop[4:]
         tones = np.atleast_1d(np.asarray(tones_hz, dtype=float))
-        al = np.broadcast_to(np.asarray(alphas, dtype=float), tones.shape).copy()
+        if alphas is None:
+            alphas = self.chosen_alphas(tones)
+        al = np.broadcast_to(np.asarray(alphas, dtype=float), tones.shape) * float(self.params["alpha_scale"])
         w = np.asarray(w, dtype=float)
         qnum, qden, _ = qfilter.q_cascade(2.0 * np.pi * tones / fs, al, m, self.design,
                                           q0_blocks=nq0 if self.design == "multi" else 0,
                                           nyquist_zeros=nq0 if self.design == "fir" else 0, q0_alpha=q0_alpha)
         q = q_gain * qfilter.q_cascade_response(qnum, qden, w, iir=self.design != "fir")
         return (1.0 - zi ** m * q) / (base + q * delta), 1.0 + q * delta / base
+
+    def chosen_alphas(self, tones_hz) -> np.ndarray:
+        """The per-tone dampings this instance (after :meth:`build`) gives settled estimates at
+        ``tones_hz`` (Hz) under the rule "table": its table read as the kernel reads it
+        (:func:`~benchmark.algorithms._anbdo_kernels.alpha_lookup`), else the shared ``alpha``;
+        before ``alpha_scale``. The rules "set" and "psd" choose in the kernel: refused here."""
+        if self.params["alpha_rule"] != "table":
+            raise ConfigError(f"algorithm {self.name}", "alpha_rule",
+                              "'table' for dampings chosen outside the kernel (pass alphas for 'set' / 'psd')")
+        tones = np.atleast_1d(np.asarray(tones_hz, dtype=float))
+        if self.alpha_table is None:
+            return np.full(tones.shape, float(self.params["alpha"]))
+        f0, df, tab = self._alpha_lookup
+        return np.array([K.alpha_lookup(tab, f0, df, float(f), tab.size) for f in tones])
 
     def info(self) -> dict[str, np.ndarray]:
         """Diagnostics of the last run: logs (one row every ``log_interval`` samples) and counts.
