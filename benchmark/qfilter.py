@@ -460,6 +460,7 @@ def q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work, per_ton
     if design != 0:
         diophantine_numerator(n, m, design, nq0, alpha, apoly, qnum, work, per_tone, aqpoly)
         return
+    nq0_tone = 0 if alpha0 > 0.0 else nq0     # Q0 blocks at the tones' damping
     if per_tone == 1:
         k0 = 1.0
         for i in range(n):
@@ -468,11 +469,11 @@ def q_coefficients(x, n, m, design, nq0, alpha, apoly, qnum, qden, work, per_ton
             if i >= 1:
                 for b in range(m):
                     qnum[b, i - 1] = aqpoly[i] - apoly[i]
-            for b in range(m, m + nq0):
+            for b in range(m, m + nq0_tone):
                 qnum[b, i] = aqpoly[i] - k0 * apoly[i]
     else:
-        multi_q_numerators(n, m, nq0, alpha, apoly, qnum)
-    if alpha0 > 0.0 and nq0 > 0:       # the Q0 blocks at their own damping
+        multi_q_numerators(n, m, nq0_tone, alpha, apoly, qnum)
+    if nq0_tone < nq0:                          # the Q0 blocks at their own damping
         multi_q_numerators(n, 0, nq0, alpha0, apoly, qnum[m:])
 
 

@@ -760,7 +760,6 @@ class ANBDOBase(KernelAlgorithm):
             P[K.P_ATAB_DF] = df
             PI[K.PI_ATAB] = atab.size
             self.alpha_table = (f0 + df * np.arange(atab.size), atab.copy())
-            self._alpha_lookup = (float(f0), float(df), atab.copy())
         set_resp = None
         P[K.P_ALPHA_SCALE] = p["alpha_scale"]
         P[K.P_ALPHA_Q] = p["alpha"] * p["alpha_scale"]
@@ -834,16 +833,19 @@ class ANBDOBase(KernelAlgorithm):
     def chosen_alphas(self, tones_hz) -> np.ndarray:
         """The per-tone dampings this instance (after :meth:`build`) gives settled estimates at
         ``tones_hz`` (Hz) under the rule "table": its table read as the kernel reads it
-        (:func:`~benchmark.algorithms._anbdo_kernels.alpha_lookup`), else the shared ``alpha``;
-        before ``alpha_scale``. The rules "set" and "psd" choose in the kernel: refused here."""
+        (:func:`~benchmark.algorithms._anbdo_kernels.alpha_lookup` on the kernel state's own
+        table), else the shared ``alpha``; before ``alpha_scale``. The rules "set" and "psd"
+        choose in the kernel: refused here."""
         if self.params["alpha_rule"] != "table":
             raise ConfigError(f"algorithm {self.name}", "alpha_rule",
                               "'table' for dampings chosen outside the kernel (pass alphas for 'set' / 'psd')")
         tones = np.atleast_1d(np.asarray(tones_hz, dtype=float))
-        if self.alpha_table is None:
+        st = self._state
+        size = int(st.PI[K.PI_ATAB])
+        if size == 0:
             return np.full(tones.shape, float(self.params["alpha"]))
-        f0, df, tab = self._alpha_lookup
-        return np.array([K.alpha_lookup(tab, f0, df, float(f), tab.size) for f in tones])
+        f0, df = float(st.P[K.P_ATAB_F0]), float(st.P[K.P_ATAB_DF])
+        return np.array([K.alpha_lookup(st.alpha_tab, f0, df, float(f), size) for f in tones])
 
     def info(self) -> dict[str, np.ndarray]:
         """Diagnostics of the last run: logs (one row every ``log_interval`` samples) and counts.
