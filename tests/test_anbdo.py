@@ -848,3 +848,43 @@ def test_psd_rule_nyquist_test_finds_the_95_hz_instability():
     aq = np.zeros(2)
     K.psd_alphas(st, x, 2, aq)
     np.testing.assert_allclose(aq, [0.96, 0.96], atol=1e-12)
+
+
+def test_settled_schedule_narrow_until_the_oe_stage_then_one_step_per_update():
+    """``alpha_table_settled``: the schedule's dampings (here 0.88 to 72 Hz, 0.6 from 75 Hz) only
+    in the OE stage, the shared alpha before, and every change of a tone's damping at most
+    ``alpha_set_step`` per Q update (the rule "set"'s move): a level-3 simple step at
+    (60, 75, 90) Hz on the own model is at (0.88, 0.6, 0.6) a second before the tones stop (which
+    restarts the estimation: the notches narrow again); without the flag the table is read from the first Q
+    update on."""
+    from benchmark.errors import ConfigError
+    from benchmark.runner import AlgorithmChoice, effective_params, open_loop_records
+    suite = load_suite("level3")
+    test = suite.test("step-60-75-90")
+    plant = load_plant(own_model=True)
+    records = open_loop_records(plant, test, 0)
+    setting = {"alpha": 0.88, "q0_alpha": 0.987, "alpha_breaks_hz": (72.0, 75.0), "alpha_breaks": (0.88, 0.6),
+               "alpha_set_step": 0.001}
+    logs = {}
+    for settled in (True, False):
+        params = effective_params(suite, AlgorithmChoice("anbdo-multiq", {**setting, "alpha_table_settled": settled}),
+                                  test)
+        algo = make_algorithm("anbdo-multiq", **params)
+        simulate(plant, algo, records.inputs)
+        logs[settled] = algo.info()
+    info = logs[True]
+    aq, stage = info["alpha_q"], info["stage"]
+    oe = np.flatnonzero(stage == K.STAGE_OE)
+    assert oe.size and np.all(aq[: oe[0]] == pytest.approx(0.88, abs=1e-12))
+    k19 = int(19.0 * plant.fs)                # settled, a second before the tones stop at 20 s
+    assert np.all(stage[oe[0]:k19 + 1] == K.STAGE_OE)
+    np.testing.assert_allclose(aq[k19], [0.88, 0.6, 0.6], atol=1e-9)
+    assert aq[-1] == pytest.approx([0.88, 0.88, 0.88], abs=1e-9)
+    assert np.max(np.abs(np.diff(aq, axis=0))) <= 0.001 + 1e-12
+    # read at once without the flag: wide notches at the estimates before the OE stage
+    free = logs[False]["alpha_q"]
+    assert np.min(free[: oe[0], 2]) < 0.7
+    with pytest.raises(ConfigError, match="alpha_table_settled"):
+        make_algorithm("anbdo-multiq", alpha_table_settled=True, alpha_min=0.0, alpha_max=0.0)   # no table
+    with pytest.raises(ConfigError, match="alpha_table_settled"):
+        make_algorithm("anbdo-multiq", alpha_table_settled=True, alpha_rule="set")

@@ -56,7 +56,7 @@ from ._anbdo_state import (  # noqa: F401  (re-exported: the kernel's state and 
     P_RESTART_THR, P_SET_AMAX, P_SET_AMIN, P_SET_DA, P_SET_RS, P_SET_SLACK, P_SET_SMAX, P_SET_TOL, P_PSD_SMAX, P_PSD_MARGIN, P_PSD_UNC, P_ALPHA_SCALE, P_Q0_ALPHA, P_SWITCH_THR, P_THR_OFF, P_THR_ON, P_VEL_OFF, P_VEL_ON, P_X_HI, P_X_LO, P_X_TOL,
     PAAS, PI_ADAPT, PI_ATAB, PI_DESIGN, PI_DETECT, PI_GATE_DELAY, PI_HOLDOFF, PI_LOG_INTERVAL, PI_M,
     PI_N, PI_NBLK, PI_NLOG, PI_OFF_HOLD, PI_PAA, PI_PERSIST, PI_Q0, PI_Q_UPDATE, PI_RLS_MAX,
-    PI_RLS_MIN, PI_SET, PI_PSD, PI_TRACK_OFF, PI_TRACK_ON, PI_WARM, S_A_PREV, S_ALPHA_PAA, S_EE, S_EE_SLOW, S_EW,
+    PI_RLS_MIN, PI_SET, PI_PSD, PI_ATAB_SETTLED, PI_TRACK_OFF, PI_TRACK_ON, PI_WARM, S_A_PREV, S_ALPHA_PAA, S_EE, S_EE_SLOW, S_EW,
     S_EW2, S_FLOOR, S_GATE, S_LAMBDA, S_UMAX, SI_DET, SI_K, SI_N_DETECT, SI_N_PROJ, SI_N_RESTART,
     SI_N_SWITCH, SI_N_TRACK, SI_OFF_CNT, SI_PERSIST_CNT, SI_Q_CNT, SI_STAGE, SI_T_DET, SI_T_STAGE,
     SI_TRACK, SI_TRACK_CNT, SI_N_ALPHA, STAGE_NAMES, STATE_FIELDS, delay_rows, make_state, with_delay,
@@ -411,6 +411,20 @@ def alpha_lookup(tab, f0, df, f, size):
 
 
 @numba.njit(cache=True, _nrt=False)
+def _step_alphas(st, n, k):
+    """Move the per-tone dampings ``alpha_q`` to ``set_target`` by ``alpha_set_step`` at most
+    (at ``k = 0``: at once), so a new choice never jumps the Q sections' poles."""
+    step = st.P[P_SET_DA]
+    for i in range(n):
+        if k == 0:
+            st.alpha_q[i] = st.set_target[i]
+        elif st.alpha_q[i] < st.set_target[i]:
+            st.alpha_q[i] = min(st.set_target[i], st.alpha_q[i] + step)
+        else:
+            st.alpha_q[i] = max(st.set_target[i], st.alpha_q[i] - step)
+
+
+@numba.njit(cache=True, _nrt=False)
 def update_q(st, k):
     """Rebuild the Q coefficients from the estimates every ``q_update`` samples (and at ``k = 0``).
 
@@ -426,10 +440,16 @@ def update_q(st, k):
     per_tone = 1 if PI[PI_ATAB] > 0 or PI[PI_SET] > 0 else 0
     lead = SI[SI_TRACK] == 1 and P[P_LEAD] != 0.0
     if PI[PI_ATAB] > 0:
+        settled = SI[SI_STAGE] == STAGE_OE  # as the rule "set": the OE stage
         for i in range(n):
             fq = st.f_hz[i] + P[P_LEAD] * st.drift_hz_s[i] if lead else st.f_hz[i]
-            st.alpha_q[i] = P[P_ALPHA_SCALE] * alpha_lookup(st.alpha_tab, P[P_ATAB_F0], P[P_ATAB_DF], fq,
-                                                            PI[PI_ATAB])
+            a_tab = P[P_ALPHA_SCALE] * alpha_lookup(st.alpha_tab, P[P_ATAB_F0], P[P_ATAB_DF], fq, PI[PI_ATAB])
+            if PI[PI_ATAB_SETTLED] == 0:
+                st.alpha_q[i] = a_tab
+            else:                           # the table once the estimates settle, alpha before
+                st.set_target[i] = a_tab if settled else P[P_ALPHA_Q]
+        if PI[PI_ATAB_SETTLED] == 1:
+            _step_alphas(st, n, k)
     if lead:
         w_per_hz = 2.0 * math.pi / P[P_FS]
         for i in range(n):
@@ -460,13 +480,7 @@ def update_q(st, k):
                     set_alphas(st, xq, n, st.set_target)
                 for i in range(n):
                     st.set_target[i] *= P[P_ALPHA_SCALE]
-        for i in range(n):                  # at most one step per Q update
-            if k == 0:
-                st.alpha_q[i] = st.set_target[i]
-            elif st.alpha_q[i] < st.set_target[i]:
-                st.alpha_q[i] = min(st.set_target[i], st.alpha_q[i] + P[P_SET_DA])
-            else:
-                st.alpha_q[i] = max(st.set_target[i], st.alpha_q[i] - P[P_SET_DA])
+        _step_alphas(st, n, k)
     q_coefficients(xq, n, PI[PI_M], PI[PI_DESIGN], PI[PI_Q0], P[P_ALPHA_Q], st.apoly,
                    st.qnum, st.qden, st.q_work, per_tone, st.alpha_q, st.aq_poly, P[P_Q0_ALPHA])
 

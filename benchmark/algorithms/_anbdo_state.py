@@ -95,7 +95,8 @@ PI_ATAB = 19           # entries of the per-tone alpha table alpha_Q(f) (0: one 
 PI_LOG_INTERVAL = 20   # samples between two log rows
 PI_SET = 21            # alpha rule "set": grid points of set_resp (0: off)
 PI_PSD = 22            # alpha rule "psd": half-width of the averaging window in grid points (0: rule off)
-NP_INT = 23
+PI_ATAB_SETTLED = 23   # 1: the table's dampings only in the OE stage (alpha before), one step per Q update
+NP_INT = 24
 
 # indices of the float scalar state S
 S_EW = 0               # fast energy of w (detection)

@@ -308,6 +308,9 @@ class ANBDOBase(KernelAlgorithm):
         # linear through (alpha_breaks_hz[i], alpha_breaks[i]), flat outside (empty: none)
         "alpha_breaks_hz": (),
         "alpha_breaks": (),
+        # the table's (or schedule's) dampings only once the estimates settle (the OE stage),
+        # alpha before, moving alpha_set_step per Q update (False: read at every Q update)
+        "alpha_table_settled": False,
         # alpha rule: "table" (the above: one shared alpha, or the one-tone table) or "set":
         # alpha_i for the whole tone set, recomputed when a tone moves more than
         # alpha_set_tol_hz: widest notches (from alpha_set_min, steps of alpha_set_step, at most
@@ -411,13 +414,17 @@ class ANBDOBase(KernelAlgorithm):
                                  open_low=True),
         "alpha_breaks": Param("per-tone damping schedule: alpha at each of alpha_breaks_hz (linear between, "
                               "flat outside)", "", 0.0, 1.0, open_low=True, open_high=True),
+        "alpha_table_settled": Param("per-tone table or schedule: its dampings only once the estimates settle "
+                                     "(the OE stage), alpha before, alpha_set_step per Q update between"),
         "alpha_rule": Param("per-tone damping: 'table' (shared alpha, the one-tone table or the schedule "
                             "alpha_breaks), 'set' (chosen for the whole tone set against Theorem 1) or 'psd' (for the whole "
                             "set, against the window-averaged |S| and the Nyquist margin)",
                             choices=("table", "set", "psd")),
         "alpha_set_min": Param("alpha rule 'set': widest notch tried", "", 0.0, 1.0, open_low=True,
                                open_high=True),
-        "alpha_set_step": Param("alpha rule 'set': alpha step of the search", "", 0.0, 0.1, open_low=True),
+        "alpha_set_step": Param("alpha rule 'set': alpha step of the search (and of every move of a "
+                                "damping per Q update: rules 'set', 'psd', alpha_table_settled)", "", 0.0, 0.1,
+                                open_low=True),
         "alpha_set_rs_max": Param("alpha rule 'set': bound on max |Q Delta / (1 + G C)| (Theorem 1: < 1)",
                                   "", 0.0, 1.0, open_low=True),
         "alpha_set_s_max_db": Param("alpha rule 'set': largest nominal sensitivity peak", "dB", 0.0, 20.0,
@@ -573,6 +580,10 @@ class ANBDOBase(KernelAlgorithm):
             if lo < hi or p["alpha_rule"] != "table" or self.design == "fir":
                 raise ConfigError(where, "alpha_breaks", "a schedule only in place of the one-tone table "
                                   "(alpha_rule 'table', alpha_min = alpha_max, a Q with damping)")
+        if p["alpha_table_settled"] and (p["alpha_rule"] != "table" or self.design == "fir"
+                                         or not (p["alpha_breaks_hz"] or lo < hi)):
+            raise ConfigError(where, "alpha_table_settled", "a per-tone table or schedule under the rule 'table' "
+                              "(alpha_min < alpha_max or alpha_breaks_hz)")
         if p["init_hz"] and len(p["init_hz"]) != p["n"]:
             raise ConfigError(where, "init_hz", f"{p['n']} frequencies, got {len(p['init_hz'])}")
         for lo_key, hi_key in (("band_lo_hz", "band_hi_hz"), ("prefilter_lo_hz", "prefilter_hi_hz"),
@@ -760,6 +771,8 @@ class ANBDOBase(KernelAlgorithm):
             P[K.P_ATAB_DF] = df
             PI[K.PI_ATAB] = atab.size
             self.alpha_table = (f0 + df * np.arange(atab.size), atab.copy())
+        PI[K.PI_ATAB_SETTLED] = int(bool(p["alpha_table_settled"]))
+        P[K.P_SET_DA] = p["alpha_set_step"]
         set_resp = None
         P[K.P_ALPHA_SCALE] = p["alpha_scale"]
         P[K.P_ALPHA_Q] = p["alpha"] * p["alpha_scale"]
@@ -784,7 +797,6 @@ class ANBDOBase(KernelAlgorithm):
             P[K.P_SET_SMAX] = 10.0 ** (p["alpha_set_s_max_db"] / 20.0)
             P[K.P_SET_AMIN] = p["alpha_set_min"]
             P[K.P_SET_AMAX] = p["alpha"]
-            P[K.P_SET_DA] = p["alpha_set_step"]
             P[K.P_SET_TOL] = p["alpha_set_tol_hz"]
             P[K.P_SET_SLACK] = 10.0 ** (p["alpha_set_slack_db"] / 20.0)
         state = K.make_state(P=P, PI=PI, g_sos=g_sos, m_sos=m_sos, dm_sos=dm_sos, bp_sos=bp_sos,
