@@ -821,12 +821,17 @@ GENERATORS = ("exact", "gipsa")
 
 
 def _algorithm_table(table: Table, key: str) -> dict:
-    """``[...algorithm_defaults.<algorithm>]``: one algorithm's parameters (plain values)."""
+    """``[...algorithm_defaults.<algorithm>]``: one algorithm's parameters (plain values, or an
+    array of numbers for a tuple parameter, returned as a tuple)."""
     scoped = table.table(key)
+    out = {}
     for sub, item in scoped.data.items():
-        if not isinstance(item, (int, float, str, bool)):
-            raise scoped.error(sub, f"expected a number, string or boolean, got {item!r}")
-    return dict(scoped.data)
+        if isinstance(item, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in item):
+            item = tuple(item)
+        elif not isinstance(item, (int, float, str, bool)):
+            raise scoped.error(sub, f"expected a number, string, boolean or an array of numbers, got {item!r}")
+        out[sub] = item
+    return out
 
 
 def _test_defaults(where: Table) -> dict:

@@ -204,6 +204,22 @@ def test_scoped_suite_defaults_reach_only_their_algorithm():
     assert effective_params(suite, AlgorithmChoice("afc-unknown-plant", {"alpha": 1e-5}))["alpha"] == 1e-5
 
 
+def test_scoped_suite_defaults_take_arrays_of_numbers_as_tuples():
+    """A tuple parameter in ``[algorithm_defaults.<name>]`` is a TOML array of numbers (level 3's
+    damping schedule); an array of anything else is refused in one line."""
+    from benchmark.runner import AlgorithmChoice, effective_params
+    scoped = load_suite("level3").algorithm_defaults["anbdo-multiq"]
+    assert scoped["alpha_breaks_hz"] == (72.0, 75.0) and scoped["alpha_breaks"] == (0.88, 0.62)
+    data = suite_data()
+    data["algorithm_defaults"]["anbdo-multiq"] = {"init_hz": [60, 80.5]}
+    suite = Suite.from_data(data, origin="tests/x.toml")
+    assert effective_params(suite, AlgorithmChoice("anbdo-multiq"))["init_hz"] == (60, 80.5)
+    data["algorithm_defaults"]["anbdo-multiq"] = {"init_hz": ["60", 80.5]}
+    with pytest.raises(ConfigError, match=r"field 'algorithm_defaults.anbdo-multiq.init_hz': expected a number, "
+                                          r"string, boolean or an array of numbers"):
+        Suite.from_data(data, origin="tests/x.toml")
+
+
 @pytest.mark.parametrize("table, message", [
     ({"nope-algo": {"alpha": 0.9}}, r"field 'algorithm_defaults.nope-algo': a table named after a registered algorithm"),
     ({"anbdo-multiq": {"excitation_rms": 1.0}}, r"field 'algorithm_defaults.anbdo-multiq.excitation_rms': a parameter of anbdo-multiq"),

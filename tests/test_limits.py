@@ -177,3 +177,25 @@ def test_frozen_evaluation_of_a_schedule_equals_the_simulated_loop():
     # the narrow notch of the shared 0.88 at 75 and 90 Hz gives less DA there
     narrow = frozen_test(suite, "step-60-75-90", params={"alpha": 0.88, "q0_alpha": 0.987}, plant=plant).evaluate()
     assert narrow["da_3_exact_db"] < row["da_3_exact_db"] - 0.1
+
+
+@pytest.mark.official
+def test_level3_schedule_meets_every_simple_step_frozen_at_every_scaling(gipsa_dir):
+    """level3.toml's setting of anbdo-multiq (Q0 at 0.987, Q1 0.88 to 72 Hz and 0.62 from 75 Hz),
+    frozen at the true tones: every simple step meets Table VI's DA of each tone and MA with every
+    damping scaled by 0.998, 1 and 1.002 (the margin that no shared pair has)."""
+    suite = load_suite("level3")
+    plant = load_plant("gipsa-active-suspension", str(gipsa_dir))
+    targets = simple_step_targets("level3")
+    worst = np.inf
+    for test in (t for t in suite.tests if t.kind == "simple_step"):
+        target = targets[tuple(test.da_tones_hz)]
+        for scale in (0.998, 1.0, 1.002):
+            row = frozen_test(suite, test.test_id, params={"alpha_scale": scale}, plant=plant).evaluate()
+            da = np.array([row[f"da_{i + 1}_exact_db"] for i in range(3)])
+            worst = min(worst, float(np.min(da - target["da_db"])), target["max_amp_db"] - row["ma_exact_db"])
+    assert worst > 0.0
+    shared = frozen_test(suite, "step-60-75-90", params={"alpha_breaks_hz": (), "alpha_breaks": (),
+                                                         "alpha_table_settled": False, "alpha": 0.76,
+                                                         "q0_alpha": 0.99}, plant=plant).evaluate()
+    assert shared["da_3_exact_db"] < targets[(60.0, 75.0, 90.0)]["da_db"][2]
