@@ -429,7 +429,9 @@ def update_q(st, k):
     """Rebuild the Q coefficients from the estimates every ``q_update`` samples (and at ``k = 0``).
 
     While tracking (rule iii) with a lead, Q is built at ``f_hat + lead * drift``; with a
-    per-tone alpha table each tone's damping is read at the frequency Q is built for.
+    per-tone alpha table each tone's damping is read at the frequency Q is built for (with
+    ``alpha_table_settled``: the target of a move of ``alpha_set_step`` per update, the shared
+    ``alpha`` outside the OE stage).
     """
     P, PI, SI = st.P, st.PI, st.SI
     SI[SI_Q_CNT] += 1
