@@ -175,7 +175,9 @@ def test_frozen_evaluation_of_a_schedule_equals_the_simulated_loop():
     for col in ("da_1_exact_db", "da_2_exact_db", "da_3_exact_db", "ma_exact_db", "ga_db"):
         assert row[col] == pytest.approx(sim[col], abs=1e-3), col
     # the narrow notch of the shared 0.88 at 75 and 90 Hz gives less DA there
-    narrow = frozen_test(suite, "step-60-75-90", params={"alpha": 0.88, "q0_alpha": 0.987}, plant=plant).evaluate()
+    narrow = frozen_test(suite, "step-60-75-90", params={"alpha": 0.88, "q0_alpha": 0.987, "alpha_breaks_hz": (),
+                                                          "alpha_breaks": (), "alpha_table_settled": False},
+                         plant=plant).evaluate()
     assert narrow["da_3_exact_db"] < row["da_3_exact_db"] - 0.1
 
 
