@@ -8,7 +8,7 @@ RUN_ARGS ?=
 
 HDD_CASES := hdd-vcm hdd-vcm-lt hdd-vcm-ht
 
-.PHONY: install run-level1 run-level2 run-level3 run-all run-wafer run-hdd run-hdd-quick run-hdd-check run-limits run-robustness check check-algorithm test unit bench list clean report compare readme
+.PHONY: install run-level1 run-level2 run-level3 run-all run-wafer run-hdd run-hdd-quick run-hdd-check run-limits run-own-model run-robustness check check-algorithm test unit bench list clean report compare readme
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -56,6 +56,29 @@ run-limits: $(STAMP)
 	@set -e; for run in $(LIMIT_RUNS); do \
 	  set -- $$(echo $$run | tr ':' ' '); \
 	  $(PY) -m benchmark limits $$1 --algorithm $$2 --grid $$3:$$4:$$5 --out $(OUT)/limits/$$1-$$2.md $(LIMIT_ARGS); \
+	done
+
+# Issue 14's "own model within 1 dB of the official figures": levels 1-3 of the observers on the
+# project's own model and noise ($(OUT)/own-model) and on the own model driven by the official noise
+# record ($(OUT)/own-paths), each compared cell by cell with the official-model rows of $(OUT) (run
+# run-all first) at 1 dB and 5 %. Needs the official files (--plant-data DIR in RUN_ARGS, or ARB_GIPSA_DIR).
+OWN_ALGORITHMS ?= anbdo-multiq anbdo-directq
+OWN_METRICS := ga_db da_1_exact_db da_2_exact_db da_3_exact_db ma_exact_db t_ratio_exact max_abs_e ms_up ms_down \
+               e2_step1 e2_step2 e2_step3 e2_step4
+run-own-model: $(STAMP)
+	@set -e; for level in level1 level2 level3; do \
+	  for model in own-model own-paths; do \
+	    $(PY) -m benchmark run $$level $(OWN_ALGORITHMS:%=--algorithm %) --$$model --out $(OUT)/$$model $(RUN_ARGS); \
+	  done; \
+	done; \
+	for model in own-model own-paths; do \
+	  for algorithm in $(OWN_ALGORITHMS); do \
+	    echo "== $$algorithm, $$model against the official model"; \
+	    for level in level1 level2 level3; do \
+	      $(PY) -m benchmark compare $(OUT)/$$level $(OUT)/$$model/$$level --algorithm-a $$algorithm \
+	        --algorithm-b $$algorithm --tolerance-db 1 $(OWN_METRICS:%=--metric %); \
+	    done; \
+	  done; \
 	done
 
 # Robustness studies (scenarios/robustness/): levels 1, 2 and 3 on the perturbed active suspension

@@ -4,7 +4,7 @@ Usage::
 
     python -m benchmark list
     python -m benchmark run SUITE [--algorithm NAME ...] [--param [NAME.]KEY=VALUE ...]
-                               [--plant NAME] [--plant-data DIR] [--own-model] [--out DIR] [--seed N]
+                               [--plant NAME] [--plant-data DIR] [--own-model | --own-paths] [--out DIR] [--seed N]
                                [--workers N | --scheduler tcp://HOST:PORT|local]
     python -m benchmark sweep SUITE --algorithm NAME --grid KEY=START:STOP:COUNT [--grid ...]
     python -m benchmark robustness STUDY [--algorithm NAME ...] [--workers N | --scheduler ...]
@@ -159,6 +159,8 @@ def _cmd_run(args) -> int:
     if twice:
         raise UsageError("--algorithm", twice[0], "each algorithm once (it is given twice)")
     _check_run_numbers(args)
+    if args.own_model and args.own_paths:
+        raise UsageError("--own-paths", "with --own-model", "one of the two (--own-model: own model and noise)")
     params = parse_params(args.param or [], names)
     choices = [AlgorithmChoice(n, typed_params(n, params[n])) for n in names]
     config = RunConfig(seed=args.seed, compiled=not args.interpreted, residual_bound=args.residual_bound,
@@ -167,7 +169,7 @@ def _cmd_run(args) -> int:
     executor = executor_of(args)
     try:
         frame = run_suite(args.suite, choices, plant=args.plant, plant_data=args.plant_data,
-                          own_model=args.own_model, out=args.out, tests=args.test,
+                          own_model=args.own_model, own_paths=args.own_paths, out=args.out, tests=args.test,
                           config=config, progress=print if args.verbose else None, counter=bar,
                           executor=executor)
     finally:
@@ -538,8 +540,8 @@ def _cmd_compare(args) -> int:
     if args.tolerance_db < 0 or args.tolerance_rel < 0:
         raise UsageError("compare", "--tolerance-db/--tolerance-rel", "non-negative tolerances")
     changes, notes = compare_folders(args.dirs[0], args.dirs[1], tol_db=args.tolerance_db,
-                                     tol_rel=args.tolerance_rel, algorithm_a=args.algorithm_a,
-                                     algorithm_b=args.algorithm_b)
+                                     tol_rel=args.tolerance_rel, metrics=args.metric,
+                                     algorithm_a=args.algorithm_a, algorithm_b=args.algorithm_b)
     print(format_changes(changes, notes, args.tolerance_db, args.tolerance_rel))
     return 1 if args.fail_on_worse and any(c.verdict == "worse" for c in changes) else 0
 
@@ -605,6 +607,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--plant-data", metavar="DIR", help="folder of the official model files")
     run.add_argument("--own-model", action="store_true",
                      help="use the project's own plant model even when official files are set")
+    run.add_argument("--own-paths", action="store_true",
+                     help="the project's own plant model driven by the official noise record (needs the "
+                          "official files): the model's share of a difference, without the noise's")
     run.add_argument("--out", default="results", metavar="DIR")
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--residual-bound", type=float, metavar="Y", help="stop a run when |y| exceeds Y")
@@ -716,6 +721,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--tolerance-rel", type=float, default=0.05, help="relative tolerance of other metrics (0.05)")
     cmp_.add_argument("--algorithm-a", default=None, metavar="LABEL", help="compare this label of A ...")
     cmp_.add_argument("--algorithm-b", default=None, metavar="LABEL", help="... with this label of B")
+    cmp_.add_argument("--metric", action="append", metavar="COLUMN",
+                      help="repeatable: compare these summary columns (default: the key metrics)")
     cmp_.add_argument("--fail-on-worse", action="store_true", help="exit status 1 when a metric got worse")
     rdm = sub.add_parser("readme-results", help="rewrite the README's results block from results/<suite>/published.md")
     rdm.add_argument("--results", default="results", metavar="DIR")

@@ -19,6 +19,7 @@ Two uses, both reading ``summary.csv`` tables (never traces):
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -308,6 +309,15 @@ class Change:
     verdict: str   # "better" / "worse"
 
 
+def _direction(metric: str) -> int:
+    """+1 where larger is better, -1 where smaller is: :data:`DIRECTION`, also for the exact-window
+    (``*_exact*``) and per-tone (``da_<i>_db``) forms of its metrics; +1 for other columns."""
+    base = metric.replace("_exact", "")
+    if re.fullmatch(r"da_\d+_db", base):
+        base = "da_min_db"
+    return DIRECTION.get(metric, DIRECTION.get(base, +1))
+
+
 def _tolerance(metric: str, a: float, tol_db: float, tol_rel: float) -> float:
     if metric.endswith("_db"):
         return tol_db
@@ -375,6 +385,8 @@ def compare_folders(dir_a: str | Path, dir_b: str | Path, *, tol_db: float = 0.5
                          f"{'A' if r['_merge'] == 'left_only' else 'B'}")
         both = merged[merged["_merge"] == "both"]
         names = metrics or [m for m in DIRECTION if m in fa.columns and m in fb.columns]
+        notes += [f"{suite}: metric {m} in neither table" for m in metrics or ()
+                  if m not in fa.columns and m not in fb.columns]
         for _, r in both.iterrows():
             for side in ("a", "b"):
                 if str(r.get(f"error_{side}", "") or "").strip():
@@ -388,7 +400,7 @@ def compare_folders(dir_a: str | Path, dir_b: str | Path, *, tol_db: float = 0.5
                     continue
                 if abs(b - a) <= _tolerance(metric, a, tol_db, tol_rel):
                     continue
-                better = (b - a) * DIRECTION.get(metric, +1) > 0
+                better = (b - a) * _direction(metric) > 0
                 changes.append(Change(suite, str(r["test_id"]), str(r["algorithm_label"]), metric, float(a),
                                       float(b), "better" if better else "worse"))
     return changes, notes

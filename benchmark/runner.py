@@ -239,9 +239,14 @@ def _row_path(folder: Path, suite: Suite, plant: Plant, label: str, test_id: str
 
 
 def resolve_plant(suite: Suite, plant: str | Plant | None = None, plant_data: str | None = None, *,
-                  own_model: bool = False) -> Plant:
+                  own_model: bool = False, own_paths: bool = False) -> Plant:
     """The plant a suite runs on: the one it names, or ``plant`` when it matches, is a variant of it
-    (``[plant] variant_of``, e.g. a temperature case) or the suite names none."""
+    (``[plant] variant_of``, e.g. a temperature case) or the suite names none.
+
+    ``own_model``: the project's own model and noise even when official files are set.
+    ``own_paths``: the project's own plant model driven by the official noise record (it needs
+    the official files), which separates the model's share of a difference from the noise's.
+    """
     named = getattr(suite, "plant", "") or ""
     given = plant.name if isinstance(plant, Plant) else plant
     if isinstance(plant, str):
@@ -252,7 +257,25 @@ def resolve_plant(suite: Suite, plant: str | Plant | None = None, plant_data: st
                           f"variant_of = \"{named}\"), got plant '{given}'")
     if isinstance(plant, Plant):
         return plant
-    return load_plant(given or named or DEFAULT_PLANT, plant_data, own_model=own_model)
+    name = given or named or DEFAULT_PLANT
+    if own_paths:
+        return own_paths_plant(name, plant_data)
+    return load_plant(name, plant_data, own_model=own_model)
+
+
+def own_paths_plant(name: str, plant_data: str | None = None) -> Plant:
+    """Plant ``name`` with the project's own model of its paths and the official noise record.
+
+    Raises :class:`~benchmark.errors.ConfigError` when the plant has no official files here or
+    no own model distinct from them (nothing would be separated).
+    """
+    official = load_plant(name, plant_data)
+    own = load_plant(name, None, own_model=True)
+    if official.model_source == own.model_source or official.noise_source == own.noise_source:
+        raise ConfigError(f"plant {name}", "own_paths",
+                          "official model files (--plant-data or the plant's environment variable) "
+                          "and an own model of the plant")
+    return dataclasses.replace(own, noise=official.noise, noise_source=official.noise_source)
 
 
 def effective_params(suite: Suite, choice: AlgorithmChoice, test: TestSpec | None = None) -> dict:
@@ -647,7 +670,7 @@ def check_algorithm_defaults(suite: Suite) -> None:
 
 def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | None = None, *,
               plant: str | Plant | None = None, plant_data: str | None = None, own_model: bool = False,
-              out: str | Path = "results", config: RunConfig = RunConfig(),
+              own_paths: bool = False, out: str | Path = "results", config: RunConfig = RunConfig(),
               progress: Callable[[str], None] | None = print, tests: Sequence[str] | None = None,
               counter: Callable[[int, int], None] | None = None, executor: Executor | None = None):
     """Run every selected algorithm on every (or every selected) test of a suite and write the tables.
@@ -668,6 +691,9 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
         otherwise the project's own model).
     own_model : bool
         Use the project's own model even when official files are available.
+    own_paths : bool
+        The project's own model of the plant's paths driven by the official noise record
+        (:func:`own_paths_plant`).
     out : path
         Results root; tables go to ``<out>/<suite>/``.
     config : RunConfig
@@ -692,7 +718,7 @@ def run_suite(suite: str | Suite, algorithms: Sequence[str | AlgorithmChoice] | 
         ``config.resume = False`` (``--fresh``) the folder starts over.
     """
     suite = suite if isinstance(suite, Suite) else load_suite(suite)
-    plant = resolve_plant(suite, plant, plant_data, own_model=own_model)
+    plant = resolve_plant(suite, plant, plant_data, own_model=own_model, own_paths=own_paths)
     suite.validate_for(plant.fs)
     check_algorithm_defaults(suite)
     selected = [suite.test(t) for t in dict.fromkeys(tests)] if tests else list(suite.tests)

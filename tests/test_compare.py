@@ -131,3 +131,20 @@ def test_compare_regenerates_every_number_from_an_empty_results_folder(tmp_path)
         assert a.loc[alg, "simple_step.ga_db.worst"] == pytest.approx(rows["ga_db"].min())
         assert a.loc[alg, "simple_step.ma_db.worst"] == pytest.approx(rows["ma_db"].max())
         assert a.loc[alg, "us_per_sample"] == pytest.approx(rows["us_per_sample"].mean())
+
+
+def test_compare_named_metrics_with_their_directions(tmp_path, capsys):
+    a, b = tmp_path / "a", tmp_path / "b"
+    rows = FRAME.iloc[:2].assign(da_2_exact_db=[50.0, 40.0], ma_exact_db=[3.0, 4.0])
+    write(a, "level1", rows)
+    changed = rows.copy()
+    changed.loc[0, "da_2_exact_db"] = 48.5   # -1.5 dB: a per-tone DA, larger is better -> worse
+    changed.loc[1, "ma_exact_db"] = 2.0      # -2 dB: an MA, smaller is better -> better
+    changed.loc[1, "ga_db"] = 20.0           # not asked for
+    write(b, "level1", changed)
+    changes, notes = compare_folders(a, b, tol_db=1.0, metrics=["da_2_exact_db", "ma_exact_db", "nothing_db"])
+    got = {(c.test_id, c.metric): c.verdict for c in changes}
+    assert got == {("step-50", "da_2_exact_db"): "worse", ("step-95", "ma_exact_db"): "better"}
+    assert notes == ["level1: metric nothing_db in neither table"]
+    assert main(["compare", str(a), str(b), "--tolerance-db", "1", "--metric", "ma_exact_db"]) == 0
+    assert "1 metric(s) changed beyond tolerance (1 dB, 5 %): 1 better, 0 worse" in capsys.readouterr().out

@@ -86,3 +86,46 @@ def test_registry_default_plant_uses_env(monkeypatch, tmp_path):
     monkeypatch.setenv("ARB_GIPSA_DIR", str(tmp_path))
     with pytest.raises(ConfigError, match="model_sec.mat"):
         load_plant()
+
+
+@pytest.mark.official
+def test_own_paths_plant(gipsa_dir):
+    from benchmark.runner import own_paths_plant
+
+    plant = own_paths_plant("gipsa-active-suspension", str(gipsa_dir))
+    own = load_plant(own_model=True)
+    off = load_plant(data_dir_=str(gipsa_dir))
+    assert plant.model_source == "own" and plant.noise_source == "official:bruitbench"
+    np.testing.assert_array_equal(plant.secondary.b, own.secondary.b)
+    np.testing.assert_array_equal(plant.primary.a, own.primary.a)
+    np.testing.assert_array_equal(plant.noise.sample(8000, 3, "t"), off.noise.sample(8000, 3, "t"))
+
+
+def test_own_paths_needs_official_files(monkeypatch):
+    from benchmark.runner import own_paths_plant
+
+    monkeypatch.delenv("ARB_GIPSA_DIR", raising=False)
+    with pytest.raises(ConfigError, match="own_paths.*official model files"):
+        own_paths_plant("gipsa-active-suspension")
+    with pytest.raises(ConfigError, match="own_paths"):
+        own_paths_plant("wafer-stage")   # no official files, no own model distinct from them
+
+
+@pytest.mark.official
+def test_own_paths_run_matches_official_model(gipsa_dir, tmp_path):
+    """The own model of G and W, driven by the official noise record, gives the official model's
+    benchmark numbers (measured over levels 1-3: within 0.08 dB on every dB metric), so what
+    separates the own model's figures from the official ones is the noise (issue 14)."""
+    from benchmark.runner import RunConfig, own_paths_plant, run_suite
+
+    tests = ["step-55", "step-90", "change-B"]
+    config = RunConfig(save_traces=False)
+    off = run_suite("level1", ["anbdo-multiq"], plant_data=str(gipsa_dir), out=tmp_path / "off", tests=tests,
+                    config=config, progress=None).set_index("test_id")
+    own = run_suite("level1", ["anbdo-multiq"], plant=own_paths_plant("gipsa-active-suspension", str(gipsa_dir)),
+                    out=tmp_path / "own", tests=tests, config=config, progress=None).set_index("test_id")
+    assert set(own["noise_source"]) == {"official:bruitbench"} and set(own["plant_model"]) == {"own"}
+    for column in ("ga_db", "da_min_exact_db", "ma_exact_db"):
+        diff = (own[column] - off.loc[own.index, column]).abs()
+        assert diff.max() < 0.1, (column, diff.to_dict())
+    assert off.loc["step-90", "da_min_exact_db"] > 40.0   # a real run, not two empty tables
