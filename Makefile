@@ -46,16 +46,21 @@ run-wafer: $(STAMP)
 	$(PY) -m benchmark run wafer --algorithm anbdo-directq --param paa=oe --param init_hz=150.0 --param f0_oe=10.0 --test init-53 --out $(OUT) $(RUN_ARGS)
 	$(PY) -m benchmark run wafer --algorithm afc --algorithm yk-fir $(WAFER_TABLE_I) --test init-53 --out $(OUT) $(RUN_ARGS)
 
-# Issue 14's reach of the observer's Q designs (benchmark.limits): per simple step of levels 2 and 3,
-# the per-tone dampings of a Q frozen at the true tones that meet the published DA and MA, scored on
-# the tests' own open-loop records without a simulation (about 5 min); $(OUT)/limits/<level>-<algorithm>.md.
-# The multi-Q grids are of the Q1 notches, behind the suites' narrow Q0 block (q0_alpha).
-LIMIT_RUNS := level2:anbdo-multiq:0.56:0.92:0.02 level2:anbdo-directq:0.9:0.99:0.005 \
+# Issue 14's reach of the observer's Q designs (benchmark.limits): per simple step of levels 1, 2 and 3,
+# the per-tone dampings of a Q frozen at the true tones that meet the published DA and MA, the lowest
+# T ratio among them (a Q active from t = 0: no adaptation transient left), the suite's own setting, and
+# that setting scored on NOISE_SPREAD phase-randomised surrogates of each test's noise record (how much
+# of each number is the record); scored on the tests' own open-loop records without a simulation
+# (about 5 min); $(OUT)/limits/<level>-<algorithm>.md. The multi-Q grids are of the Q1 notches, behind
+# the suites' Q0 block.
+NOISE_SPREAD ?= 40
+LIMIT_RUNS := level1:anbdo-multiq:0.85:0.99:0.005 level1:anbdo-directq:0.94:0.99:0.0025 \
+              level2:anbdo-multiq:0.56:0.92:0.02 level2:anbdo-directq:0.9:0.99:0.005 \
               level3:anbdo-multiq:0.6:0.92:0.04 level3:anbdo-directq:0.9:0.99:0.01
 run-limits: $(STAMP)
 	@set -e; for run in $(LIMIT_RUNS); do \
 	  set -- $$(echo $$run | tr ':' ' '); \
-	  $(PY) -m benchmark limits $$1 --algorithm $$2 --grid $$3:$$4:$$5 --out $(OUT)/limits/$$1-$$2.md $(LIMIT_ARGS); \
+	  $(PY) -m benchmark limits $$1 --algorithm $$2 --grid $$3:$$4:$$5 --noise-spread $(NOISE_SPREAD) --out $(OUT)/limits/$$1-$$2.md $(LIMIT_ARGS); \
 	done
 
 # Issue 14's "own model within 1 dB of the official figures": levels 1-3 of the observers on the

@@ -12,7 +12,8 @@ Usage::
     python -m benchmark check-algorithm NAME|module:Class [--plant NAME ...]
     python -m benchmark inverse [--plant NAME] [--plant-data DIR] [--m M] [--order N] [--published FILE]
     python -m benchmark bias [--plant-data DIR] [--param KEY=VALUE ...]
-    python -m benchmark limits SUITE [--algorithm NAME] [--param KEY=VALUE ...] [--grid LO:HI:STEP] [--out FILE]
+    python -m benchmark limits SUITE [--algorithm NAME] [--param KEY=VALUE ...] [--grid LO:HI:STEP]
+                                  [--noise-spread N] [--out FILE]
 
 Exit status: 0 success; 1 ``check`` found violations (or ``check-algorithm`` a failed check); 2 a user error (one line on
 stderr, no traceback: an unknown name, a malformed file or argument); 3 ``run``
@@ -464,10 +465,12 @@ def _grid_values(text: str) -> list[float]:
 
 
 def _cmd_limits(args) -> int:
-    from .limits import format_reach, reach
+    from .limits import format_noise_spread, format_reach, noise_spread, reach
     from .published import simple_step_targets
     from .scenarios import load_suite
 
+    if args.noise_spread and args.noise_spread < 2:
+        raise UsageError("--noise-spread", str(args.noise_spread), "at least 2 surrogate records")
     suite = load_suite(args.suite)
     params = typed_params(args.algorithm, parse_params(args.param or [], [args.algorithm])[args.algorithm])
     grid = _grid_values(args.grid)
@@ -480,7 +483,17 @@ def _cmd_limits(args) -> int:
             f"Per-tone dampings {grid[0]:g} to {grid[-1]:g} (step {args.grid.split(':')[2]}), every combination; "
             "a point meets the test when every tone's DA is at least the published one and MA at most it "
             "(the authors' windows); unstable loops (Nyquist) are not scored. Margin: the smallest of "
-            "DA - published and published MA - MA at the best point.\n\n" + format_reach(rows) + "\n")
+            "DA - published and published MA - MA at the best point. T: the T ratio with the Q active from "
+            "t = 0 (no adaptation transient left); the lowest T meeting DA / MA is the least this design "
+            "reaches on this record, whatever the adaptation.\n\n" + format_reach(rows) + "\n")
+    if args.noise_spread:
+        spread = noise_spread(suite, args.algorithm, params, realisations=args.noise_spread,
+                              plant_data=args.plant_data)
+        text += (f"\n## The noise record's share: the setting's own Q on {args.noise_spread} surrogate noises\n\n"
+                 "Each test's noise record replaced by a phase-randomised surrogate (the same amplitude "
+                 "spectrum, so the same PSD and variance over the record; other phases), the tones and the "
+                 "frozen loop unchanged. The spread is what any other noise record with this spectrum "
+                 "would move each number by.\n\n" + format_noise_spread(spread) + "\n")
     print(text, end="")
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -699,6 +712,9 @@ def build_parser() -> argparse.ArgumentParser:
     lim.add_argument("--algorithm", default="anbdo-multiq")
     lim.add_argument("--param", action="append", metavar="KEY=VALUE", help="parameter of that algorithm")
     lim.add_argument("--grid", default="0.9:0.98:0.005", metavar="LO:HI:STEP", help="per-tone dampings tried")
+    lim.add_argument("--noise-spread", type=int, default=0, metavar="N",
+                     help="also score the setting's own frozen Q on N phase-randomised surrogates of each test's "
+                          "noise record (the same spectrum): how much of a number is the record")
     lim.add_argument("--plant-data", metavar="DIR")
     lim.add_argument("--out", metavar="FILE", help="also write the table there")
     plot = sub.add_parser("plot", help="figures of one stored run (PNG and SVG), from runs.h5 only")

@@ -7,7 +7,8 @@ from scipy import signal
 
 from benchmark.cli import main
 from benchmark.errors import ConfigError
-from benchmark.limits import encirclements, filter_by_response, frozen_test
+from benchmark.limits import (encirclements, filter_by_response, format_noise_spread, format_reach, frozen_test,
+                              noise_spread, reach, surrogate_noises)
 from benchmark.published import simple_step_targets
 from benchmark.registry import load_plant, make_algorithm
 from benchmark.runner import open_loop_records
@@ -107,9 +108,76 @@ def test_limits_cli_prints_the_reach_of_a_grid(gipsa_dir, capsys, tmp_path):
     assert "level2 (the suite's setting for it: alpha=0.3, q0_alpha=0.983)" in text.splitlines()[0]
     line = next(x for x in text.splitlines() if x.startswith("| step-75-95"))
     assert "| 1 / 1 | 0 |" in line and "0.96" in line
-    assert "T there (Q from t = 0)" in text and line.rstrip().endswith("|") and line.count("|") == 9
+    assert "lowest T meeting DA / MA" in text and line.rstrip().endswith("|") and line.count("|") == 11
+    assert "49.84 / 43.08; 4.87; 1.0525" in line      # Table IV's DA, MA and T of the test
     assert out.read_text() == text
     assert main(["limits", "level2", "--grid", "0.9:x"]) == 2
+    assert main(["limits", "level2", "--noise-spread", "1"]) == 2
+
+
+def test_surrogate_noises_keep_the_records_spectrum():
+    """Phase-randomised surrogates: the record's amplitude spectrum (so its PSD, variance and mean),
+    real, reproducible from the seed, and each realisation other than the record and the others."""
+    rng = np.random.default_rng(5)
+    record = signal.lfilter([1.0, 0.4], [1.0, -0.5], rng.standard_normal(2400)) + 0.01
+    a = surrogate_noises(record, 3, seed=1, label="step-70")
+    b = surrogate_noises(record, 3, seed=1, label="step-70")
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+        assert x.dtype == float and x.shape == record.shape
+        np.testing.assert_allclose(np.abs(np.fft.rfft(x)), np.abs(np.fft.rfft(record)), rtol=1e-9, atol=1e-9)
+        assert np.mean(x) == pytest.approx(np.mean(record), abs=1e-12)
+        assert np.std(x) == pytest.approx(np.std(record), rel=1e-9)
+        assert abs(np.corrcoef(x, record)[0, 1]) < 0.2
+    assert abs(np.corrcoef(a[0], a[1])[0, 1]) < 0.2
+    assert not np.array_equal(surrogate_noises(record, 1, seed=2, label="step-70")[0], a[0])
+    assert not np.array_equal(surrogate_noises(record, 1, seed=1, label="step-75")[0], a[0])
+
+
+def test_noise_spread_scores_the_record_and_its_surrogates():
+    """The record's row is :meth:`FrozenTest.evaluate`'s; the record itself given as a "surrogate"
+    scores the same; the surrogates spread DA by decibels (a 3-s PSD window of a tone over noise)."""
+    suite = load_suite("level1")
+    plant = load_plant(own_model=True)
+    frozen = frozen_test(suite, "step-70", plant=plant)
+    record, again = frozen.evaluate_many(None, [frozen.y_noise])
+    assert record == frozen.evaluate()
+    for column in ("ga_db", "da_1_exact_db", "ma_exact_db", "t_ratio_exact"):
+        assert again[column] == pytest.approx(record[column], abs=1e-9), column
+    rows = noise_spread(suite, realisations=8, plant=plant)
+    assert {r["test_id"] for r in rows} == {f"step-{f}" for f in range(50, 100, 5)}
+    at70 = {r["metric"]: r for r in rows if r["test_id"] == "step-70"}
+    assert set(at70) == {"GA", "DA", "MA", "T ratio"}
+    assert at70["DA"]["record"] == pytest.approx(record["da_1_exact_db"], abs=1e-9)
+    assert at70["T ratio"]["record"] == pytest.approx(record["t_ratio_exact"], abs=1e-12)
+    assert 0.3 < at70["DA"]["std"] < 5.0 and at70["GA"]["std"] < at70["DA"]["std"]
+    assert at70["DA"]["p5"] <= at70["DA"]["mean"] <= at70["DA"]["p95"]
+    assert 0.0 <= at70["DA"]["share_beyond"] <= 1.0 and np.isnan(at70["T ratio"]["share_beyond"])
+    assert "| step-70 | DA |" in format_noise_spread(rows)
+    with pytest.raises(ConfigError, match="realisations"):
+        noise_spread(suite, realisations=1, plant=plant)
+
+
+def test_reach_reports_the_t_floor_and_the_settings_own_point():
+    """``t_floor`` is the lowest T ratio of the grid points meeting DA and MA, NaN when none does;
+    the setting's own point is :meth:`FrozenTest.evaluate` of its own dampings."""
+    suite = load_suite("level1")
+    plant = load_plant(own_model=True)
+    grid = [0.9, 0.92, 0.94]
+    easy = {(70.0,): {"da_db": [20.0], "max_amp_db": 20.0, "t_ratio": 1.05}}
+    rows = reach(suite, easy, grid, plant=plant)
+    assert len(rows) == 1 and rows[0]["feasible"] == 3
+    frozen = frozen_test(suite, "step-70", plant=plant)
+    ts = [frozen.evaluate([a])["t_ratio_exact"] for a in grid]
+    assert rows[0]["t_floor"] == pytest.approx(min(ts), abs=1e-12)
+    own = frozen.evaluate()
+    assert rows[0]["own_t_ratio"] == pytest.approx(own["t_ratio_exact"], abs=1e-12)
+    assert rows[0]["own_da_db"] == [pytest.approx(own["da_1_exact_db"], abs=1e-12)]
+    assert rows[0]["target_t_ratio"] == 1.05
+    hard = {(70.0,): {"da_db": [90.0], "max_amp_db": 0.1, "t_ratio": None}}
+    row = reach(suite, hard, grid, plant=plant)[0]
+    assert row["feasible"] == 0 and np.isnan(row["t_floor"]) and np.isnan(row["target_t_ratio"])
+    assert "| step-70 | 90.00; 0.10; - |" in format_reach([row])
 
 
 def test_damping_schedule_is_read_as_given_and_refused_when_malformed():
