@@ -498,7 +498,7 @@ def test_inverse_matched_from_42_hz_covers_the_45_hz_anti_resonance(gipsa_dir):
     assert plant_band[:3].min() > -3.0 and plant_band[3:].max() < -27.0
     assert wide[:3].max() < -18.0 and wide[3:].max() < -24.0
     row = load_suite("level1").algorithm_defaults["anbdo-multiq"]
-    assert (row["inverse_lo_hz"], row["alpha_min"]) == (42.0, 0.895)
+    assert (row["inverse_lo_hz"], row["q0_blocks"], row["alpha"]) == (42.0, 0, 0.93)
 
 
 def signal_butter(order, band):

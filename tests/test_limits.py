@@ -269,3 +269,23 @@ def test_level3_schedule_meets_every_simple_step_frozen_at_every_scaling(gipsa_d
                                                          "alpha_table_settled": False, "alpha": 0.76,
                                                          "q0_alpha": 0.99}, plant=plant).evaluate()
     assert shared["da_3_exact_db"] < targets[(60.0, 75.0, 90.0)]["da_db"][2]
+
+
+@pytest.mark.official
+def test_level1_setting_without_q0_meets_table_ii_frozen_at_every_scaling(gipsa_dir):
+    """level1.toml's setting of anbdo-multiq (Q1^2 without the Q0 block, 0.93 up to 90 Hz), frozen at
+    the tone: Table II's DA and MA at every tone 50-90 Hz with every damping scaled by 0.998, 1 and
+    1.002. With the Q0 block at the tone's damping no damping of a grid meets 70 Hz (issue 14)."""
+    suite = load_suite("level1")
+    plant = load_plant("gipsa-active-suspension", str(gipsa_dir))
+    targets = simple_step_targets("level1")
+    worst = np.inf
+    for f in range(50, 95, 5):
+        target = targets[(float(f),)]
+        for scale in (0.998, 1.0, 1.002):
+            row = frozen_test(suite, f"step-{f}", params={"alpha_scale": scale}, plant=plant).evaluate()
+            worst = min(worst, row["da_1_exact_db"] - target["da_db"][0], target["max_amp_db"] - row["ma_exact_db"])
+    assert 0.2 < worst < 1.0     # measured +0.30 dB (MA at 90 Hz, x 0.998)
+    with_q0 = reach(suite, {(70.0,): targets[(70.0,)]}, np.arange(0.85, 0.995, 0.01),
+                    params={"q0_blocks": 1, "alpha_breaks_hz": (), "alpha_breaks": ()}, plant=plant)[0]
+    assert with_q0["feasible"] == 0 and with_q0["margin_db"] < -0.1
