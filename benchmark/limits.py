@@ -120,8 +120,8 @@ class FrozenTest:
         tone = self.y_ol - self.y_noise
         rows = []
         for noise in (None, *noises):
-            y_ol = self.y_ol if noise is None else tone + np.asarray(noise, dtype=float)
             y_noise = self.y_noise if noise is None else np.asarray(noise, dtype=float)
+            y_ol = self.y_ol if noise is None else tone + y_noise
             y_cl = _filter_on_grid(y_ol, s, self._spectrum if noise is None else None)
             row = score_test(self.test, self.fs, y_ol, y_cl, y_noise, self.suite.specification, self.suite.metrics)
             row.update(stable=True, encirclements=0)
@@ -151,6 +151,12 @@ def _column(row: Mapping, *names: str) -> float:
         if name in row and row[name] is not None and np.isfinite(row[name]):
             return float(row[name])
     return math.nan
+
+
+def _point(row: Mapping, n: int) -> tuple[np.ndarray, float, float]:
+    """Each tone's DA, MA and the T ratio of a scored row (the authors' windows where it has them)."""
+    da = np.array([_column(row, f"da_{i + 1}_exact_db", f"da_{i + 1}_db") for i in range(n)])
+    return da, _column(row, "ma_exact_db", "ma_db"), _column(row, "t_ratio_exact", "t_ratio")
 
 
 def reach(suite: Suite, targets: Mapping[tuple[float, ...], Mapping], grid: Sequence[float],
@@ -190,20 +196,17 @@ def reach(suite: Suite, targets: Mapping[tuple[float, ...], Mapping], grid: Sequ
             if not row["stable"]:
                 continue
             stable += 1
-            da = np.array([_column(row, f"da_{i + 1}_exact_db", f"da_{i + 1}_db") for i in range(n)])
-            ma = _column(row, "ma_exact_db", "ma_db")
+            da, ma, t_ratio = _point(row, n)
             margin = float(min(np.min(da - da_t), ma_t - ma))
             feasible += margin >= 0.0
             if margin >= 0.0:
-                t_floor = float(np.fmin(t_floor, _column(row, "t_ratio_exact", "t_ratio")))
+                t_floor = float(np.fmin(t_floor, t_ratio))
             if best is None or margin > best["margin_db"]:
                 best = {"margin_db": margin, "alphas": list(alphas), "da_db": da.tolist(), "ma_db": ma,
-                        "t_ratio": _column(row, "t_ratio_exact", "t_ratio")}
+                        "t_ratio": t_ratio}
         own = frozen.evaluate()
-        own_point = ({"own_da_db": [_column(own, f"da_{i + 1}_exact_db", f"da_{i + 1}_db") for i in range(n)],
-                      "own_ma_db": _column(own, "ma_exact_db", "ma_db"),
-                      "own_t_ratio": _column(own, "t_ratio_exact", "t_ratio")} if own["stable"] else
-                     {"own_da_db": [], "own_ma_db": math.nan, "own_t_ratio": math.nan})
+        own_da, own_ma, own_t = _point(own, n) if own["stable"] else (np.array([]), math.nan, math.nan)
+        own_point = {"own_da_db": own_da.tolist(), "own_ma_db": own_ma, "own_t_ratio": own_t}
         target_t = target.get("t_ratio")
         rows.append({"test_id": test.test_id, "tones_hz": list(test.da_tones_hz), "points": points,
                      "stable": stable, "feasible": feasible, "target_da_db": da_t.tolist(),
